@@ -5,18 +5,17 @@ array home, t1..tN, END with both ends fixed: END is home again for a closed tou
 distance 0 from everything for an open path, so one local search serves both.
 
 Solvers: `exact` (Held-Karp dynamic programming, N <= EXACT_MAX_TARGETS); `ils` (nearest
-neighbour start, 2-opt + Or-opt + sequential 3-opt (segments of any length moved, either way
-round; THREE_OPT_BREADTH candidates per step) over candidate lists (K nearest plus
-minimum-spanning-tree neighbours, which keep the links between clusters) with don't-look bits,
-then iterated local search with seeded segment-swap (double-bridge) kicks, re-optimised by 2-opt
-+ Or-opt only around their touched nodes and undone over the positions they changed when they
-made the route longer. Kicks cut the route at three places: within LOCAL_KICK_WINDOW route
-positions, within WIDE_KICK_WINDOW, or (LONG_KICK_SHARE of them) at three long edges anywhere,
-which reorders whole clusters without breaking them. Counted (at most a number of kicks, and
-stopping after a run of kicks that found nothing shorter) so the result is reproducible; the
-time budget is a cap that is reported when it cuts the search); `fast_tsp`
-(the fast-tsp package, pinned fast-tsp==0.2.2, an Or-opt/LK solver that is better per
-millisecond at large N but seeds itself randomly, so it is not reproducible).
+neighbour start, then Lin-Kernighan chains of 2-opt flips (up to LK_DEPTH deep, LK_BREADTH first
+steps tried) and Or-opt, with don't-look bits, over candidate lists of the CANDIDATES
+alpha-nearest nodes (alpha from the minimum spanning tree, which keeps the links between
+clusters); then iterated local search with seeded segment-swap (double-bridge) kicks,
+re-optimised around their touched nodes only and undone over the positions they changed when
+they made the route longer. Kicks cut the route at three places within LOCAL_KICK_WINDOW route
+positions or (LONG_KICK_SHARE of them) at three long edges anywhere, which reorders whole
+clusters without breaking them. Counted (at most a number of kicks, and stopping after a run of
+kicks that found nothing shorter) so the result is reproducible; the time budget is a cap that
+is reported when it cuts the search); `fast_tsp` (the fast-tsp package, pinned fast-tsp==0.2.2,
+an Or-opt/LK solver; time-bounded and seeded randomly, so it is not reproducible).
 """
 
 import math
@@ -29,15 +28,14 @@ import numpy as np
 from vlpa_planning.errors import PlanningCode, PlanningError
 
 EXACT_MAX_TARGETS = 12
-CANDIDATES = 10
-THREE_OPT_BREADTH = 5
-KICKS_PER_TARGET = 20
-KICKS_PER_CALL = 256
-MIN_STALL_KICKS = 100
-LOCAL_KICK_WINDOW = 30
-WIDE_KICK_WINDOW = 300
-LOCAL_KICK_SHARE = 0.35
-LONG_KICK_SHARE = 0.3
+CANDIDATES = 8
+LK_DEPTH = 30
+LK_BREADTH = 3
+KICKS_PER_TARGET = 1.5
+KICKS_PER_CALL = 64
+MIN_STALL_KICKS = 50
+LOCAL_KICK_WINDOW = 50
+LONG_KICK_SHARE = 0.1
 LONG_EDGE_RANK = 4
 LONG_EDGE_TRIES = 150
 
@@ -91,7 +89,7 @@ def solve(dist, closed: bool, method: str = 'auto', time_budget_s: float = 0.3,
         return TspResult(order, route_cost(dist, order, closed), 'exact', True, False)
     if method == 'ils':
         order, capped = _ils(dist, closed, time_budget_s,
-                             kicks if kicks is not None else max(600, KICKS_PER_TARGET * n),
+                             kicks if kicks is not None else max(600, int(KICKS_PER_TARGET * n)),
                              stall_kicks if stall_kicks is not None
                              else max(MIN_STALL_KICKS, n * n // 10))
         return TspResult(order, route_cost(dist, order, closed), 'ils', False, capped)
@@ -106,12 +104,32 @@ def _check_matrix(dist) -> np.ndarray:
     if dist.ndim != 2 or dist.shape[0] != dist.shape[1] or dist.shape[0] < 1:
         raise PlanningError(PlanningCode.INVALID_INPUT,
                             f'distance matrix must be square, got shape {dist.shape}')
-    if not np.all(np.isfinite(dist)) or np.any(dist < 0):
-        raise PlanningError(PlanningCode.INVALID_INPUT,
-                            'distance matrix must be finite and non-negative')
-    if np.abs(dist - dist.T).max() > 1e-9 * (1.0 + dist.max()):
-        raise PlanningError(PlanningCode.INVALID_INPUT, 'distance matrix must be symmetric')
-    return np.ascontiguousarray(dist)
+    dist = np.ascontiguousarray(dist)
+    problem = _matrix_problem(dist)
+    if problem:
+        raise PlanningError(PlanningCode.INVALID_INPUT, 'distance matrix must be ' + (
+            'finite and non-negative' if problem == 1 else 'symmetric'))
+    return dist
+
+
+@numba.njit(cache=True)
+def _matrix_problem(dist):
+    """0 when fine, 1 when an entry is negative or not finite, 2 when not symmetric (beyond
+    1e-9 of the largest entry); one pass without temporaries."""
+    m = dist.shape[0]
+    top = 0.0
+    for i in range(m):
+        for j in range(m):
+            x = dist[i, j]
+            if not (0.0 <= x < np.inf):
+                return 1
+            top = max(top, x)
+    tol = 1e-9 * (1.0 + top)
+    for i in range(m):
+        for j in range(i + 1, m):
+            if abs(dist[i, j] - dist[j, i]) > tol:
+                return 2
+    return 0
 
 
 @numba.njit(cache=True)
@@ -207,57 +225,110 @@ def _reverse(route, pos, i, j, span):
 
 
 @numba.njit(cache=True)
-def _try_two_opt(d, route, pos, nbr, a, span, gain, out):
-    """Best improving 2-opt move with a new edge (a, c), c a candidate of a; applied if found
-    (its length change added to gain[0], the positions changed to span). Returns the touched
-    nodes in out (first -1 when nothing improved)."""
+def _lk_chain(d, route, pos, nbr, t1, t2, first, span, flips, added, chain):
+    """One Lin-Kernighan chain of 2-opt flips from the route edge (t1, t2).
+
+    Each step removes the edge (t1, cur) (cur = t2 at first), adds (cur, c) for a candidate c
+    of cur and removes (t4, c), t4 being c's neighbour on the side that keeps one route, which
+    closes it with (t4, t1); cur becomes t4. The first c is `first`, later ones the best by
+    d(t4, c) - d(cur, c), while the removed-minus-added length stays above the best shortening
+    found; an edge added in the chain is not removed again. The flips after the shortest
+    route are undone. Returns (length change, flips kept); chain[:2 k + 2] holds the nodes of
+    the k flips kept, flips and added (2 * LK_DEPTH slots) are workspaces."""
     last = route.size - 1
-    i = pos[a]
-    out[:] = -1
+    cum = 0.0
     best = -1e-10
-    bi = -1
-    bj = -1
-    for direction in range(2):
-        if direction == 0 and i == last:
-            continue
-        if direction == 1 and i == 0:
-            continue
-        b = route[i + 1] if direction == 0 else route[i - 1]
-        dab = d[a, b]
+    kept = 0
+    n = 0
+    cur = t2
+    chain[0] = t1
+    chain[1] = t2
+    while n < LK_DEPTH:
+        p = pos[t1]
+        side = 1 if p < last and route[p + 1] == cur else -1
+        g_open = d[t1, cur] - cum
+        bc = -1
+        b4 = -1
+        bval = -np.inf
         for k in range(nbr.shape[1]):
-            c = nbr[a, k]
-            if c < 0:
+            c = nbr[cur, k]
+            dcc = d[cur, c]
+            if g_open - dcc <= 1e-10 - best:
                 break
-            dac = d[a, c]
-            if dac >= dab:
-                break
-            j = pos[c]
-            if direction == 0:
-                if j == last:
-                    continue
-                e = route[j + 1]
-            else:
-                if j == 0:
-                    continue
-                e = route[j - 1]
-            if e == a or c == b:
+            if c == t1 or (n == 0 and c != first):
                 continue
-            delta = dac + d[b, e] - dab - d[c, e]
-            if delta < best:
-                best = delta
-                if direction == 0:
-                    bi, bj = (i + 1, j) if i < j else (j + 1, i)
-                else:
-                    bi, bj = (j, i - 1) if j < i else (i, j - 1)
-                out[0] = a
-                out[1] = b
-                out[2] = c
-                out[3] = e
-    if bi >= 1 and bj <= last - 1 and bi < bj:
-        _reverse(route, pos, bi, bj, span)
-        gain[0] += best
-        return
-    out[0] = -1
+            q4 = pos[c] - side
+            if q4 < 0 or q4 > last or route[q4] == cur:
+                continue
+            t4 = route[q4]
+            tabu = False
+            for e in range(n):
+                x, y = added[2 * e], added[2 * e + 1]
+                if (x == t4 and y == c) or (x == c and y == t4):
+                    tabu = True
+                    break
+            if not tabu and d[t4, c] - dcc > bval:
+                bval = d[t4, c] - dcc
+                bc = c
+                b4 = t4
+        if bc < 0:
+            break
+        e1 = min(p, p + side)
+        e2 = min(pos[b4], pos[bc])
+        i, j = min(e1, e2) + 1, max(e1, e2)
+        _reverse(route, pos, i, j, span)
+        flips[2 * n], flips[2 * n + 1] = i, j
+        added[2 * n], added[2 * n + 1] = cur, bc
+        cum += d[cur, bc] + d[b4, t1] - d[t1, cur] - d[b4, bc]
+        chain[2 * n + 2], chain[2 * n + 3] = bc, b4
+        n += 1
+        if cum < best:
+            best = cum
+            kept = n
+        cur = b4
+    for k in range(n - 1, kept - 1, -1):
+        _reverse(route, pos, flips[2 * k], flips[2 * k + 1], span)
+    return best, kept
+
+
+@numba.njit(cache=True)
+def _try_lk(d, route, pos, nbr, t1, span, gain, out, flips, added, firsts):
+    """Lin-Kernighan move from t1: for each route neighbour t2 of t1, _lk_chain from up to
+    LK_BREADTH first steps (best d(t4, c) - d(t2, c) first). The first chain that shortens
+    the route is kept, its length change added to gain[0] and its nodes written to out (the
+    rest of out -1); out is all -1 when nothing shortened. firsts: a workspace as wide as
+    nbr."""
+    last = route.size - 1
+    p = pos[t1]
+    for side in (1, -1):
+        if p + side < 0 or p + side > last:
+            continue
+        t2 = route[p + side]
+        nf = 0
+        for k in range(nbr.shape[1]):
+            c = nbr[t2, k]
+            if d[t1, t2] - d[t2, c] <= 1e-10:
+                break
+            q4 = pos[c] - side
+            if c == t1 or q4 < 0 or q4 > last or route[q4] == t2:
+                continue
+            # insertion into firsts[:nf], by decreasing d(t4, c) - d(t2, c)
+            value = d[route[q4], c] - d[t2, c]
+            j = nf
+            while j > 0 and (d[route[pos[firsts[j - 1]] - side], firsts[j - 1]]
+                             - d[t2, firsts[j - 1]]) < value:
+                firsts[j] = firsts[j - 1]
+                j -= 1
+            firsts[j] = c
+            nf += 1
+        for r in range(min(nf, LK_BREADTH)):
+            best, kept = _lk_chain(d, route, pos, nbr, t1, t2, firsts[r], span, flips, added,
+                                   out)
+            if kept > 0:
+                gain[0] += best
+                out[2 * kept + 2:] = -1
+                return
+    out[:] = -1
 
 
 @numba.njit(cache=True)
@@ -359,130 +430,14 @@ def _try_or_opt(d, route, pos, nbr, a, span, total, out):
 
 
 @numba.njit(cache=True)
-def _same_pairs(a, b, c, d, e, f, u0, u1, v0, v1, w0, w1):
-    """Whether the pairs {a,b}, {c,d}, {e,f} are the pairs {u0,u1}, {v0,v1}, {w0,w1}."""
-    found = 0
-    for x, y in ((a, b), (c, d), (e, f)):
-        if (x == u0 and y == u1) or (x == u1 and y == u0):
-            found |= 1
-        elif (x == v0 and y == v1) or (x == v1 and y == v0):
-            found |= 2
-        elif (x == w0 and y == w1) or (x == w1 and y == w0):
-            found |= 4
-    return found == 7
-
-
-@numba.njit(cache=True)
-def _three_opt_kind(route, pos, t):
-    """Reconnection kind of removing (t0,t1), (t2,t3), (t4,t5) and adding (t1,t2), (t3,t4),
-    (t5,t0): with the removed edges at sorted positions i < j < k, S1 = route[i+1..j] and
-    S2 = route[j+1..k], 1: S2 S1, 2: S2 rev(S1), 3: rev(S2) S1, 4: rev(S1) rev(S2); 0 when
-    the result is not one tour. Returns (kind, i, j, k)."""
-    i = min(pos[t[0]], pos[t[1]])
-    j = min(pos[t[2]], pos[t[3]])
-    k = min(pos[t[4]], pos[t[5]])
-    if i > j:
-        i, j = j, i
-    if j > k:
-        j, k = k, j
-    if i > j:
-        i, j = j, i
-    if i == j or j == k:
-        return 0, i, j, k
-    a, b, c = route[i], route[i + 1], route[j]
-    d, e, f = route[j + 1], route[k], route[k + 1]
-    x0, x1, x2, x3, x4, x5 = t[1], t[2], t[3], t[4], t[5], t[0]
-    if _same_pairs(x0, x1, x2, x3, x4, x5, a, d, e, b, c, f):
-        return 1, i, j, k
-    if _same_pairs(x0, x1, x2, x3, x4, x5, a, d, e, c, b, f):
-        return 2, i, j, k
-    if _same_pairs(x0, x1, x2, x3, x4, x5, a, e, d, b, c, f):
-        return 3, i, j, k
-    if _same_pairs(x0, x1, x2, x3, x4, x5, a, c, b, e, d, f):
-        return 4, i, j, k
-    return 0, i, j, k
-
-
-@numba.njit(cache=True)
-def _try_three_opt(d, route, pos, nbr, a, span, total, out, t, breadth):
-    """Best improving sequential 3-opt move from a (t0 = a, each new edge (t1,t2), (t3,t4)
-    from a candidate list, cumulative gain positive), any segment lengths, reconnected as one
-    of the four pure 3-opt kinds; applied by reversals, bookkeeping as _try_two_opt. t is a
-    6-slot workspace; touched nodes go to out (-1s when nothing improved)."""
-    last = route.size - 1
-    out[:] = -1
-    best = -1e-10
-    t[0] = a
-    for s1 in (-1, 1):
-        p1 = pos[a] + s1
-        if p1 < 0 or p1 > last:
-            continue
-        t[1] = route[p1]
-        d01 = d[a, t[1]]
-        for k1 in range(min(nbr.shape[1], breadth)):
-            t[2] = nbr[t[1], k1]
-            if t[2] < 0:
-                break
-            g1 = d01 - d[t[1], t[2]]
-            if g1 <= 0.0:
-                break
-            if t[2] == a:
-                continue
-            for s2 in (-1, 1):
-                p3 = pos[t[2]] + s2
-                if p3 < 0 or p3 > last:
-                    continue
-                t[3] = route[p3]
-                if t[3] == t[1] or (t[2] == t[1] and t[3] == a):
-                    continue
-                g2 = g1 + d[t[2], t[3]]
-                for k2 in range(min(nbr.shape[1], breadth)):
-                    t[4] = nbr[t[3], k2]
-                    if t[4] < 0:
-                        break
-                    g3 = g2 - d[t[3], t[4]]
-                    if g3 <= 0.0:
-                        break
-                    if t[4] == t[2]:
-                        continue
-                    for s3 in (-1, 1):
-                        p5 = pos[t[4]] + s3
-                        if p5 < 0 or p5 > last:
-                            continue
-                        t[5] = route[p5]
-                        delta = d[t[5], a] - g3 - d[t[4], t[5]]
-                        if delta >= best:
-                            continue
-                        kind, _, _, _ = _three_opt_kind(route, pos, t)
-                        if kind > 0:
-                            best = delta
-                            out[:] = t
-    if out[0] < 0:
-        return
-    kind, i, j, k = _three_opt_kind(route, pos, out)
-    n2 = k - j
-    if kind == 1:
-        _reverse(route, pos, i + 1, j, span)
-        _reverse(route, pos, j + 1, k, span)
-        _reverse(route, pos, i + 1, k, span)
-    elif kind == 2:
-        _reverse(route, pos, i + 1, k, span)
-        _reverse(route, pos, i + 1, i + n2, span)
-    elif kind == 3:
-        _reverse(route, pos, i + 1, k, span)
-        _reverse(route, pos, i + n2 + 1, k, span)
-    else:
-        _reverse(route, pos, i + 1, j, span)
-        _reverse(route, pos, j + 1, k, span)
-    total[0] += best
-
-
-@numba.njit(cache=True)
-def _local_search(d, route, pos, nbr, queue_nodes, queued, span, gain, buf, touched, work,
-                  breadth):
-    """Don't-look-bit local search; `queued` marks nodes to examine (all of queue_nodes).
-    Adds the length change to gain[0] and widens span to the positions changed; buf (a ring
-    of at least queue_nodes.size slots), touched and work (6 slots each) are workspaces."""
+def _local_search(d, route, pos, nbr, queue_nodes, queued, span, gain, buf):
+    """Don't-look-bit local search (Lin-Kernighan moves, then Or-opt); `queued` marks nodes
+    to examine (all of queue_nodes). Adds the length change to gain[0] and widens span to the
+    positions changed; buf is a ring of at least queue_nodes.size slots."""
+    touched = np.empty(2 * LK_DEPTH + 2, np.int64)
+    flips = np.empty(2 * LK_DEPTH, np.int64)
+    added = np.empty(2 * LK_DEPTH, np.int64)
+    firsts = np.empty(nbr.shape[1], np.int64)
     head = 0
     count = queue_nodes.size
     buf[:count] = queue_nodes
@@ -493,11 +448,9 @@ def _local_search(d, route, pos, nbr, queue_nodes, queued, span, gain, buf, touc
         improved = True
         while improved:
             improved = False
-            _try_two_opt(d, route, pos, nbr, a, span, gain, touched)
+            _try_lk(d, route, pos, nbr, a, span, gain, touched, flips, added, firsts)
             if touched[0] < 0:
-                _try_or_opt(d, route, pos, nbr, a, span, gain, touched)
-            if breadth > 0 and touched[0] < 0:
-                _try_three_opt(d, route, pos, nbr, a, span, gain, touched, work, breadth)
+                _try_or_opt(d, route, pos, nbr, a, span, gain, touched[:6])
             if touched[0] >= 0:
                 improved = True
                 for t in touched:
@@ -550,9 +503,7 @@ def _kicks(d, route, pos, nbr, long_from, n_kicks, seed, stall, stall_limit):
     span = np.empty(2, np.int64)
     gain = np.empty(1)
     kicked = np.empty(6, np.int64)
-    touched = np.empty(6, np.int64)
     buf = np.empty(m * 8 + 16, np.int64)
-    work = np.empty(6, np.int64)
     block = np.empty(m, np.int64)
     done = 0
     while done < n_kicks and stall < stall_limit:
@@ -566,14 +517,12 @@ def _kicks(d, route, pos, nbr, long_from, n_kicks, seed, stall, stall_limit):
             p3 = max(q0, q1, q2)
             p2 = q0 + q1 + q2 - p1 - p3
         else:
-            w = (window if kind < LONG_KICK_SHARE + LOCAL_KICK_SHARE
-                 else min(m - 2, WIDE_KICK_WINDOW))
-            lo = 1 + np.random.randint(0, m - 1 - w)
+            lo = 1 + np.random.randint(0, m - 1 - window)
             # three distinct offsets in the window, without drawing a permutation
-            x = np.random.randint(0, w)
-            y = np.random.randint(0, w - 1)
+            x = np.random.randint(0, window)
+            y = np.random.randint(0, window - 1)
             y += y >= x
-            z = np.random.randint(0, w - 2)
+            z = np.random.randint(0, window - 2)
             z += z >= min(x, y)
             z += z >= max(x, y)
             p1 = lo + min(x, y, z)
@@ -598,7 +547,7 @@ def _kicks(d, route, pos, nbr, long_from, n_kicks, seed, stall, stall_limit):
         kicked[3], kicked[4], kicked[5] = e, f, g
         for t in kicked:
             queued[t] = True
-        _local_search(d, route, pos, nbr, kicked, queued, span, gain, buf, touched, work, 0)
+        _local_search(d, route, pos, nbr, kicked, queued, span, gain, buf)
         if gain[0] < -1e-9 * max(best, 1.0):
             stall = 0
         else:
@@ -615,13 +564,14 @@ def _kicks(d, route, pos, nbr, long_from, n_kicks, seed, stall, stall_limit):
 
 
 @numba.njit(cache=True)
-def _mst_neighbours(d):
-    """Neighbours in a minimum spanning tree (Prim, O(m^2)), as a padded (m, deg) array."""
+def _alpha_nearest(d, k):
+    """Per node, the k nodes of least alpha-nearness (ties by distance): d(i, j) minus the
+    longest edge on the minimum-spanning-tree path from i to j, so 0 on tree edges. Prim's
+    tree (O(m^2)), then one walk of the tree from every node."""
     m = d.shape[0]
     in_tree = np.zeros(m, np.bool_)
     key = np.full(m, np.inf)
     link = np.full(m, -1, np.int64)
-    degree = np.zeros(m, np.int64)
     key[0] = 0.0
     for _ in range(m):
         u = -1
@@ -629,47 +579,83 @@ def _mst_neighbours(d):
             if not in_tree[v] and (u < 0 or key[v] < key[u]):
                 u = v
         in_tree[u] = True
-        if link[u] >= 0:
-            degree[u] += 1
-            degree[link[u]] += 1
         for v in range(m):
             if not in_tree[v] and d[u, v] < key[v]:
                 key[v] = d[u, v]
                 link[v] = u
-    out = np.full((m, max(1, degree.max())), -1, np.int64)
-    fill = np.zeros(m, np.int64)
-    for v in range(m):
-        u = link[v]
-        if u >= 0:
-            out[v, fill[v]] = u
-            fill[v] += 1
-            out[u, fill[u]] = v
-            fill[u] += 1
+    # tree adjacency, compressed rows
+    degree = np.zeros(m + 1, np.int64)
+    for v in range(1, m):
+        degree[v + 1] += 1
+        degree[link[v] + 1] += 1
+    start = np.cumsum(degree)
+    fill = start[:m].copy()
+    adj = np.empty(2 * (m - 1), np.int64)
+    weight = np.empty(2 * (m - 1))
+    for v in range(1, m):
+        for x, y in ((v, link[v]), (link[v], v)):
+            adj[fill[x]] = y
+            weight[fill[x]] = d[x, y]
+            fill[x] += 1
+    out = np.empty((m, k), np.int64)
+    best_a = np.empty(k)
+    best_d = np.empty(k)
+    longest = np.empty(m)
+    came = np.empty(m, np.int64)
+    stack = np.empty(m, np.int64)
+    for i in range(m):
+        longest[i] = 0.0
+        came[i] = -1
+        stack[0] = i
+        top = 1
+        while top:
+            top -= 1
+            u = stack[top]
+            for e in range(start[u], start[u + 1]):
+                v = adj[e]
+                if v != came[u]:
+                    came[v] = u
+                    longest[v] = max(longest[u], weight[e])
+                    stack[top] = v
+                    top += 1
+        filled = 0
+        for j in range(m):
+            if j == i:
+                continue
+            a = d[i, j] - longest[j]
+            dij = d[i, j]
+            if filled == k and (a > best_a[k - 1] or (a == best_a[k - 1]
+                                                      and dij >= best_d[k - 1])):
+                continue
+            slot = filled if filled < k else k - 1
+            while slot > 0 and (best_a[slot - 1] > a or (best_a[slot - 1] == a
+                                                         and best_d[slot - 1] > dij)):
+                best_a[slot] = best_a[slot - 1]
+                best_d[slot] = best_d[slot - 1]
+                out[i, slot] = out[i, slot - 1]
+                slot -= 1
+            best_a[slot] = a
+            best_d[slot] = dij
+            out[i, slot] = j
+            filled = min(filled + 1, k)
     return out
 
 
 def _candidates(d: np.ndarray) -> np.ndarray:
-    """Per node: its CANDIDATES nearest nodes and its minimum-spanning-tree neighbours (these
-    carry the long links between clusters), by increasing distance, padded with -1."""
+    """Per node, by increasing distance: its CANDIDATES alpha-nearest among home and the
+    targets (spanning-tree links first, so the links between clusters are there) and END;
+    END has home's list and home. alpha is taken without END, which is as near to every
+    node on an open path and would make the tree a star."""
     m = d.shape[0]
-    k = min(CANDIDATES, m - 1)
-    masked = d + np.diag(np.full(m, np.inf))
-    near = np.argpartition(masked, k - 1, axis=1)[:, :k]
-    both = np.concatenate((near, _mst_neighbours(d)), axis=1)
+    near = _alpha_nearest(d[:m - 1, :m - 1], min(CANDIDATES, m - 2))
+    lists = np.empty((m, near.shape[1] + 1), np.int64)
+    lists[:m - 1, :-1] = near
+    lists[:m - 1, -1] = m - 1
+    lists[m - 1, :-1] = near[0]
+    lists[m - 1, -1] = 0
     rows = np.arange(m)[:, None]
-    key = np.where(both < 0, np.inf, masked[rows, np.maximum(both, 0)])
-    both = np.where(both < 0, m, both)
-    order = np.lexsort((both, key), axis=1)
-    both, key = both[rows, order], key[rows, order]
-    repeat = np.zeros_like(key, dtype=bool)
-    repeat[:, 1:] = both[:, 1:] == both[:, :-1]
-    key[repeat] = np.inf
-    both[repeat] = m
-    order = np.lexsort((both, key), axis=1)
-    both = both[rows, order]
-    both[both == m] = -1
-    width = int((both >= 0).sum(axis=1).max())
-    return np.ascontiguousarray(both[:, :width], dtype=np.int64)
+    order = np.argsort(d[rows, lists], axis=1, kind='stable')
+    return np.ascontiguousarray(lists[rows, order])
 
 
 def _ils(dist: np.ndarray, closed: bool, time_budget_s: float, n_kicks: int,
@@ -678,16 +664,14 @@ def _ils(dist: np.ndarray, closed: bool, time_budget_s: float, n_kicks: int,
     d = _extended(dist, closed)
     nbr = _candidates(d)
     # an edge is long when longer than the way from its first node to its candidate number
-    # LONG_EDGE_RANK (0-based; the first min(CANDIDATES, m - 1) are filled in every row)
-    rank = min(LONG_EDGE_RANK, min(CANDIDATES, d.shape[0] - 1) - 1)
-    long_from = d[np.arange(d.shape[0]), nbr[:, rank]]
+    # LONG_EDGE_RANK (0-based)
+    long_from = d[np.arange(d.shape[0]), nbr[:, min(LONG_EDGE_RANK, nbr.shape[1] - 1)]]
     route = _nearest_neighbour(d)
     pos = np.empty_like(route)
     pos[route] = np.arange(route.size)
     queued = np.ones(route.size, np.bool_)
     _local_search(d, route, pos, nbr, route.copy(), queued, np.zeros(2, np.int64), np.zeros(1),
-                  np.empty(route.size * 8 + 16, np.int64), np.empty(6, np.int64),
-                  np.empty(6, np.int64), THREE_OPT_BREADTH)
+                  np.empty(route.size * 8 + 16, np.int64))
     done = stall = 0
     capped = False
     while done < n_kicks and stall < stall_limit:
