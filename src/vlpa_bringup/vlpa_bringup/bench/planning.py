@@ -169,25 +169,26 @@ def run_tiles(root: Path, out: Path, time_budget_s: float, repeats: int = 5):
     paper_km = dataset.paper_lengths_km(root)
     out.mkdir(parents=True, exist_ok=True)
     header = (f'{"tile":>4} {"N":>3} {"open_m":>8} {"closed_m":>8} {"paper_sc":>8} '
-              f'{"ours_sc":>8} {"base_m":>8} {"t_ours_ms":>9} {"t_base_ms":>9} '
+              f'{"ours_sc":>8} {"base_m":>8} {"t_ours_ms":>9} {"t_open_ms":>9} {"t_base_ms":>9} '
               f'{"coll":>4} {"miss":>4}  notes')
     print(header)
     tot = dict(open=0.0, closed=0.0, ours_sc=0.0, paper_sc=0.0, base=0.0, paper_true=0.0,
-               t_ours=[], t_base=[], coll=0, miss=0, dropped=0)
+               t_ours=[], t_open=[], t_base=[], coll=0, miss=0, dropped=0)
     paper_paths = read_routes(root / 'paper_outputs' / 'tsp_astar' / 'Astar_coordinates.txt')
     for tile in tiles:
         discs, left_out = lake_discs(tile)
         notes = [f'lake(s) {left_out} hold a target: left out'] if left_out else []
 
-        def ours():
+        def ours(kinds=(False, True)):
             grid = ObstacleGrid.from_obstacles(
                 tile.georef.width_px, tile.georef.height_px, CELL_PX, discs=discs,
                 metres_per_px=tile.georef.metres_per_pixel())
             return grid, {c: planner.plan_route(tile.home_px, tile.targets_px, grid, c,
                                                 time_budget_s=time_budget_s)
-                          for c in (False, True)}
+                          for c in kinds}
 
         (grid, routes), t_ours = _timed(ours, repeats)
+        _, t_open = _timed(lambda: ours((False,)), repeats)
         search = planner.search_for(grid)
         lengths = {}
         for closed, r in routes.items():
@@ -215,11 +216,13 @@ def run_tiles(root: Path, out: Path, time_budget_s: float, repeats: int = 5):
         tot['base'] += base_m
         tot['paper_true'] += path_length_m(paper_paths.get(tile.index, []))
         tot['t_ours'].append(t_ours)
+        tot['t_open'].append(t_open)
         tot['t_base'].append(t_base)
         print(f'{tile.index:>4} {len(tile.targets_latlon):>3} '
               f'{lengths.get(False, math.nan):>8.0f} {lengths.get(True, math.nan):>8.0f} '
               f'{paper_km.get(tile.index, math.nan) * 1000:>8.0f} {ours_sc:>8.0f} {base_m:>8.0f} '
-              f'{t_ours * 1e3:>9.1f} {t_base * 1e3:>9.1f} {coll:>4} {miss:>4}  '
+              f'{t_ours * 1e3:>9.1f} {t_open * 1e3:>9.1f} {t_base * 1e3:>9.1f} {coll:>4} '
+              f'{miss:>4}  '
               f'{"; ".join(notes)}')
     print()
     print(f'SUM 30 tiles, true WGS-84: open {tot["open"] / 1000:.2f} km (goal <= 41.4), '
@@ -229,12 +232,13 @@ def run_tiles(root: Path, out: Path, time_budget_s: float, repeats: int = 5):
           f'{tot["paper_sc"] / 1000:.2f} km')
     print(f'baseline (seeded random-start 2-opt, open, pure-Python A* 10 px): '
           f'{tot["base"] / 1000:.2f} km true, {tot["dropped"]} legs dropped')
-    t_o, t_b = sum(tot['t_ours']), sum(tot['t_base'])
-    print(f'planning time (each tile the median of {repeats} runs), 30 tiles (grid + open + '
-          f'closed): ours {t_o * 1e3:.0f} ms total, median '
-          f'{statistics.median(tot["t_ours"]) * 1e3:.1f} ms/tile; baseline (open only) '
-          f'{t_b * 1e3:.0f} ms total, median {statistics.median(tot["t_base"]) * 1e3:.1f} '
-          f'ms/tile; baseline/ours = {t_b / t_o:.1f}x')
+    t_o, t_op, t_b = sum(tot['t_ours']), sum(tot['t_open']), sum(tot['t_base'])
+    print(f'planning time (each tile the median of {repeats} runs), 30 tiles: ours (grid + open '
+          f'+ closed) {t_o * 1e3:.0f} ms total, median '
+          f'{statistics.median(tot["t_ours"]) * 1e3:.1f} ms/tile; ours open only (the '
+          f'baseline\'s task) {t_op * 1e3:.0f} ms; baseline (open only) {t_b * 1e3:.0f} ms '
+          f'total, median {statistics.median(tot["t_base"]) * 1e3:.1f} ms/tile; baseline/ours '
+          f'open only = {t_b / t_op:.1f}x')
     print(f'collisions {tot["coll"]}, targets missed {tot["miss"]}')
     return tot
 
