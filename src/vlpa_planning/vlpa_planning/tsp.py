@@ -32,6 +32,7 @@ CANDIDATES = 8
 LK_DEPTH = 30
 LK_BREADTH = 3
 KICKS_PER_TARGET = 1.5
+MIN_KICKS = 1500
 KICKS_PER_CALL = 64
 MIN_STALL_KICKS = 50
 LOCAL_KICK_WINDOW = 50
@@ -67,12 +68,11 @@ def solve(dist, closed: bool, method: str = 'auto', time_budget_s: float = 0.3,
     """Order the N targets of a (N+1)x(N+1) symmetric distance matrix (index 0 = home).
 
     method: 'auto' (exact up to EXACT_MAX_TARGETS, else 'ils'), 'exact', 'ils', 'fast_tsp'.
-    kicks: most ILS perturbations (default KICKS_PER_TARGET * N, at least 600); stall_kicks:
+    kicks: most ILS perturbations (default KICKS_PER_TARGET * N, at least MIN_KICKS); stall_kicks:
     the ILS stops early after this many perturbations in a row found nothing shorter
     (default N^2 / 10, at least MIN_STALL_KICKS: small cases settle at once, large ones
     improve rarely but steadily). Both are counts, so the result does not depend on machine
-    speed unless the
-    time budget cuts in (then `capped`).
+    speed unless the time budget cuts in (then `capped`).
     """
     dist = _check_matrix(dist)
     n = dist.shape[0] - 1
@@ -88,10 +88,11 @@ def solve(dist, closed: bool, method: str = 'auto', time_budget_s: float = 0.3,
         order = tuple(int(i) - 1 for i in _held_karp(dist, closed))
         return TspResult(order, route_cost(dist, order, closed), 'exact', True, False)
     if method == 'ils':
-        order, capped = _ils(dist, closed, time_budget_s,
-                             kicks if kicks is not None else max(600, int(KICKS_PER_TARGET * n)),
-                             stall_kicks if stall_kicks is not None
-                             else max(MIN_STALL_KICKS, n * n // 10))
+        if kicks is None:
+            kicks = max(MIN_KICKS, int(KICKS_PER_TARGET * n))
+        if stall_kicks is None:
+            stall_kicks = max(MIN_STALL_KICKS, n * n // 10)
+        order, capped = _ils(dist, closed, time_budget_s, kicks, stall_kicks)
         return TspResult(order, route_cost(dist, order, closed), 'ils', False, capped)
     if method == 'fast_tsp':
         order = _fast_tsp(dist, closed, time_budget_s)
