@@ -335,8 +335,9 @@ def _try_lk(d, route, pos, nbr, t1, span, gain, out, flips, added, firsts):
 @numba.njit(cache=True)
 def _try_or_opt(d, route, pos, nbr, a, span, total, out):
     """Best improving move of a segment of 1..3 nodes starting or ending at a, reinserted
-    (either way round) next to a candidate of its end nodes; bookkeeping as _try_two_opt.
-    Touched nodes go to out (-1s when nothing improved)."""
+    (either way round) next to a candidate of its end nodes; applied if found (its length
+    change added to total[0], the positions changed to span). Touched nodes go to out (-1s
+    when nothing improved)."""
     last = route.size - 1
     out[:] = -1
     ia = pos[a]
