@@ -166,7 +166,8 @@ def test_lk_changes_routes_by_the_length_it_reports():
             ends = {v for e in old ^ new for v in e}
             # the local search re-examines every node whose links changed
             assert ends <= set(out[out >= 0].tolist())
-            assert np.all(out[np.argmax(out < 0):] < 0)
+            kept = int((out >= 0).sum())
+            assert np.all(out[:kept] >= 0) and np.all(out[kept:] < 0)
             deep += len(old - new) > 2
     assert deep > 0, 'some kept chains must be deeper than one 2-opt move'
 
