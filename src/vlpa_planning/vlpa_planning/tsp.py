@@ -292,6 +292,12 @@ def _lk_chain(d, route, pos, nbr, t1, t2, first, span, flips, added, chain):
     return best, kept
 
 
+@numba.njit(cache=True, inline='always')
+def _first_value(d, route, pos, t2, c, side):
+    """d(t4, c) - d(t2, c) of a first LK step from t2 to c, t4 = c's neighbour against side."""
+    return d[route[pos[c] - side], c] - d[t2, c]
+
+
 @numba.njit(cache=True)
 def _try_lk(d, route, pos, nbr, t1, span, gain, out, flips, added, firsts):
     """Lin-Kernighan move from t1: for each route neighbour t2 of t1, _lk_chain from up to
@@ -314,10 +320,9 @@ def _try_lk(d, route, pos, nbr, t1, span, gain, out, flips, added, firsts):
             if c == t1 or q4 < 0 or q4 > last or route[q4] == t2:
                 continue
             # insertion into firsts[:nf], by decreasing d(t4, c) - d(t2, c)
-            value = d[route[q4], c] - d[t2, c]
+            value = _first_value(d, route, pos, t2, c, side)
             j = nf
-            while j > 0 and (d[route[pos[firsts[j - 1]] - side], firsts[j - 1]]
-                             - d[t2, firsts[j - 1]]) < value:
+            while j > 0 and _first_value(d, route, pos, t2, firsts[j - 1], side) < value:
                 firsts[j] = firsts[j - 1]
                 j -= 1
             firsts[j] = c
