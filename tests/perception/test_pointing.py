@@ -51,6 +51,40 @@ def test_decode_refuses_huge_png_from_header():
     assert _code(decode_image, png.tobytes()) == PerceptionCode.BAD_IMAGE
 
 
+def _jpeg_claiming(width: int, height: int) -> bytes:
+    """A small real JPEG whose frame header (SOF0) is rewritten to claim width x height."""
+    ok, jpeg = cv2.imencode('.jpg', np.zeros((16, 16, 3), np.uint8))
+    assert ok
+    data = bytearray(jpeg.tobytes())
+    sof = data.index(b'\xff\xc0')
+    data[sof + 5:sof + 9] = height.to_bytes(2, 'big') + width.to_bytes(2, 'big')
+    return bytes(data)
+
+
+def test_a_jpeg_header_claiming_65000_px_is_refused_before_decoding():
+    with pytest.raises(PerceptionError) as info:
+        decode_image(_jpeg_claiming(65000, 65000))
+    assert info.value.code == PerceptionCode.BAD_IMAGE
+    assert 'refused before decoding' in info.value.message
+    with pytest.raises(PerceptionError, match='9000x9000 px, larger than 8192'):
+        decode_image(_jpeg_claiming(9000, 9000))
+
+
+@pytest.mark.parametrize('cut', [20, 300, 3000])
+def test_a_truncated_or_scrambled_image_is_bad_image_never_another_error(cut):
+    image, _ = make_tile(seed=2, size=256)
+    for ext in ('.png', '.jpg'):
+        ok, encoded = cv2.imencode(ext, image)
+        data = encoded.tobytes()
+        for broken in (data[:cut], data[:cut] + bytes(np.random.default_rng(cut).integers(
+                0, 256, 500, dtype=np.uint8))):
+            try:
+                decode_image(broken)
+            except PerceptionError as exc:
+                assert exc.code == PerceptionCode.BAD_IMAGE
+            # a truncated JPEG may still decode (grey tail): then it must be a valid image
+
+
 @pytest.mark.parametrize('image', [
     np.zeros((0, 10, 3), np.uint8), np.zeros((10, 10), np.uint8), np.zeros((10, 10, 4), np.uint8),
     np.zeros((10, 10, 3), np.float32), np.zeros((9000, 2, 3), np.uint8), [[1, 2, 3]]])

@@ -1,8 +1,10 @@
 """Image decoding and validation for the pointing backends (RGB, HxWx3, uint8)."""
+import io
 from pathlib import Path
 
 import cv2
 import numpy as np
+from PIL import Image
 
 from ..errors import PerceptionCode, PerceptionError
 
@@ -57,21 +59,30 @@ def decode_image(source: bytes | str | Path, max_side_px: int = MAX_SIDE_PX) -> 
                               f'image source must be bytes or a path, got {type(source).__name__}')
     if not data:
         raise PerceptionError(PerceptionCode.BAD_IMAGE, f'{where}: empty input')
-    buffer = np.frombuffer(data, dtype=np.uint8)
-    header_ok, width, height = _peek_size(buffer)
-    if header_ok and max(width, height) > max_side_px:
+    size = _header_size(data, where)
+    if size is not None and max(size) > max_side_px:
         raise PerceptionError(PerceptionCode.BAD_IMAGE,
-                              f'{where}: {width}x{height}, larger than {max_side_px} px a side')
-    bgr = cv2.imdecode(buffer, cv2.IMREAD_COLOR)
+                              f'{where}: the header says {size[0]}x{size[1]} px, larger than '
+                              f'{max_side_px} px a side (refused before decoding)')
+    try:
+        bgr = cv2.imdecode(np.frombuffer(data, dtype=np.uint8), cv2.IMREAD_COLOR)
+    except cv2.error as exc:  # e.g. a header past OpenCV's own pixel limit
+        raise PerceptionError(PerceptionCode.BAD_IMAGE,
+                              f'{where}: not a decodable image ({exc.err or exc})') from exc
     if bgr is None:
         raise PerceptionError(PerceptionCode.BAD_IMAGE, f'{where}: not a decodable image')
     return validate_image(cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB), max_side_px)
 
 
-def _peek_size(buffer: np.ndarray) -> tuple[bool, int, int]:
-    """Width and height from a PNG header without decoding (guards against decompression bombs)."""
-    if buffer.size >= 24 and bytes(buffer[:8]) == b'\x89PNG\r\n\x1a\n':
-        width = int.from_bytes(bytes(buffer[16:20]), 'big')
-        height = int.from_bytes(bytes(buffer[20:24]), 'big')
-        return True, width, height
-    return False, 0, 0
+def _header_size(data: bytes, where: str) -> tuple[int, int] | None:
+    """(width, height) from the header alone, any format Pillow knows (it parses headers
+    lazily), so a decompression bomb is refused before a pixel is decoded; None when Pillow
+    cannot tell (OpenCV then decides)."""
+    try:
+        with Image.open(io.BytesIO(data)) as header:
+            return header.size
+    except Image.DecompressionBombError as exc:  # past Pillow's own limit, far past ours
+        raise PerceptionError(PerceptionCode.BAD_IMAGE,
+                              f'{where}: {exc} (refused before decoding)') from exc
+    except (OSError, ValueError, SyntaxError):
+        return None
