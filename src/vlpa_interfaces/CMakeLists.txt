@@ -18,6 +18,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/Route.msg"
   "msg/MissionStatus.msg"
   "msg/MissionProgress.msg"
+  "msg/ActiveMissions.msg"
   "srv/PointObjects.srv"
   "srv/ParseInstruction.srv"
   "srv/OrderWaypoints.srv"

@@ -83,7 +83,7 @@ class Bridge:
         env['PYTHONPATH'] = os.pathsep.join(
             [str(SRC / 'vlpa_bridge'), str(SRC / 'vlpa_planning')]
             + ([env['PYTHONPATH']] if env.get('PYTHONPATH') else []))
-        args = [f'connection_url:={self.vehicle.url}', f'output_root:={self.output_root}']
+        args = [f'connection_url:={self.vehicle.url}', f'output_roots:=["{self.output_root}"]']
         args += [f'{name}:={value}' for name, value in {**FAST, **params}.items()]
         with open(self.log, 'w') as out:
             self.process = subprocess.Popen(
@@ -376,6 +376,70 @@ def test_failed_and_too_high_routes_fail_with_their_code_and_the_node_keeps_serv
     assert Path(after.plan_file).is_file() and Path(after.waypoints_file).is_file()
     uploads = [e for e in px4.vehicle.events if e['event'] == 'mission']
     assert len(uploads) == 1, 'no upload beyond the one asked for'
+
+
+def test_a_route_naming_a_folder_outside_the_roots_writes_nothing(px4, tmp_path):
+    """Any DDS peer can publish a route: the bridge writes only under its output_roots."""
+    outside = tmp_path / 'not_a_root'
+    route = make_route('stranger')
+    route.output_dir = str(outside / 'mission')
+    px4.route_pub.publish(route)
+    refused = px4.status('stranger', MissionStatus.STATE_FAILED)
+    assert refused.error.code == ErrorCode.INVALID_INPUT
+    assert 'outside the allowed output roots' in refused.error.message
+    assert not outside.exists() and not refused.plan_file
+
+
+@pytest.fixture
+def tiny_disk(tmp_path):
+    """A 256 KiB tmpfs (needs the right to mount; skipped without it)."""
+    mount = tmp_path / 'tiny'
+    mount.mkdir()
+    done = subprocess.run(['mount', '-t', 'tmpfs', '-o', 'size=256k', 'tmpfs', str(mount)],
+                          capture_output=True, text=True)
+    if done.returncode != 0:
+        pytest.skip(f'cannot mount a tmpfs here: {done.stderr.strip()}')
+    yield mount
+    subprocess.run(['umount', '-l', str(mount)], check=True)
+
+
+def _fill(folder: Path) -> Path:
+    filler = folder / 'filler'
+    fd = os.open(filler, os.O_WRONLY | os.O_CREAT)
+    try:
+        while os.write(fd, b'\0' * 4096):
+            pass
+    except OSError:  # ENOSPC: the disk is full
+        pass
+    finally:
+        os.close(fd)
+    return filler
+
+
+def test_a_full_disk_fails_with_file_error_and_keeps_the_previous_files(ros, tmp_path, tiny_disk):
+    bridge = Bridge(tmp_path, firmware='px4', output_roots=[str(tiny_disk)])
+    try:
+        first = make_route('first')
+        first.output_dir = str(tiny_disk / 'mission')
+        bridge.route_pub.publish(first)
+        written = bridge.status('first', MissionStatus.STATE_FILES_WRITTEN)
+        before = {f: Path(f).read_bytes() for f in (written.plan_file, written.waypoints_file)}
+        filler = _fill(tiny_disk)
+        second = make_route('second', altitude_m=80.0)
+        second.output_dir = first.output_dir
+        bridge.route_pub.publish(second)
+        failed = bridge.status('second', MissionStatus.STATE_FAILED)
+        assert failed.error.code == ErrorCode.FILE_ERROR, failed.error.message
+        assert {f: Path(f).read_bytes() for f in before} == before
+        assert sorted(os.listdir(first.output_dir)) == ['mission.plan', 'mission.waypoints']
+        filler.unlink()
+        third = make_route('third', altitude_m=80.0)
+        third.output_dir = first.output_dir
+        bridge.route_pub.publish(third)
+        bridge.status('third', MissionStatus.STATE_FILES_WRITTEN)
+        assert Path(written.plan_file).read_bytes() != before[written.plan_file]
+    finally:
+        bridge.close()
 
 
 def test_upload_of_a_waypoints_file(px4):

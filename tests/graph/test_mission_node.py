@@ -1,4 +1,5 @@
-"""plan_mission on its own: a stage that never answers times out, a goal can be canceled.
+"""plan_mission on its own: a stage that never answers times out, a goal can be canceled, a
+client learns within seconds that the server died, a shutdown ends a running goal cleanly.
 
 Only the mission node runs (its own process): no pointing node answers, so the goal waits in
 the perception stage, which is what these cases need.
@@ -23,6 +24,7 @@ from vlpa_interfaces.action import PlanMission
 from vlpa_interfaces.msg import ErrorCode
 
 from vlpa_bringup import plan_client
+from vlpa_bringup.graph import GraphError
 from vlpa_bringup.plan_client import accepted_goal
 
 
@@ -39,7 +41,7 @@ def mission_node(tmp_path):
     node = rclpy.create_node('mission_test_client', namespace=namespace)
     client = ActionClient(node, PlanMission, 'plan_mission')
     assert client.wait_for_server(timeout_sec=30.0)
-    yield node, client
+    yield node, client, process, log
     client.destroy()
     node.destroy_node()
     rclpy.shutdown()
@@ -57,20 +59,34 @@ def mission_node(tmp_path):
     sys.stderr.write(log.read_text())  # shown with a failing case, as captured stderr
 
 
-def _send(node, client):
+def _send(node, client, on_feedback=None):
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     try:
         handle, _lost = accepted_goal(executor, client,
-                                      PlanMission.Goal(instruction='fly over every barn'))
+                                      PlanMission.Goal(instruction='fly over every barn'),
+                                      on_feedback=on_feedback)
     finally:
         executor.remove_node(node)
     return handle
 
 
-def test_a_silent_stage_times_out_with_its_name(mission_node):
-    node, client = mission_node
-    handle = _send(node, client)
+def _when_logged(log, text, then):
+    """Run `then` in a thread once the node has logged `text`."""
+    def watch():
+        deadline = time.monotonic() + 30
+        while text not in log.read_text() and time.monotonic() < deadline:
+            time.sleep(0.05)
+        then()
+    thread = threading.Thread(target=watch)
+    thread.start()
+    return thread
+
+
+def test_a_silent_stage_times_out_with_its_name_and_heartbeats_meanwhile(mission_node):
+    node, client, _process, _log = mission_node
+    feedback = []
+    handle = _send(node, client, on_feedback=lambda m: feedback.append(m.feedback))
     started = time.monotonic()
     future = handle.get_result_async()
     rclpy.spin_until_future_complete(node, future, timeout_sec=15.0)
@@ -79,10 +95,45 @@ def test_a_silent_stage_times_out_with_its_name(mission_node):
     assert response.result.error.code == ErrorCode.TIMEOUT
     assert response.result.failed_stage == 'perception'
     assert 1.5 < time.monotonic() - started < 10.0
+    beats = [f for f in feedback if f.heartbeat]
+    assert beats and {f.stage for f in beats} == {'perception'}
+
+
+def test_a_client_learns_within_seconds_that_the_server_died(mission_node, monkeypatch):
+    node, client, process, log = mission_node
+    monkeypatch.setattr(plan_client, 'SILENCE_S', 3.0)
+    killer = _when_logged(log, ': planning "', process.kill)
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    started = time.monotonic()
+    try:
+        with pytest.raises(GraphError, match='went silent'):
+            plan_client.send_goal(SimpleNamespace(executor=executor), client,
+                                  PlanMission.Goal(instruction='fly over every barn'),
+                                  threading.Event(), 60.0)
+    finally:
+        executor.remove_node(node)
+        killer.join()
+    assert time.monotonic() - started < 10.0
+
+
+def test_a_shutdown_during_a_goal_aborts_it_cleanly(mission_node):
+    node, client, process, log = mission_node
+    handle = _send(node, client)
+    result = handle.get_result_async()
+    rclpy.spin_until_future_complete(node, result, timeout_sec=0.5)  # the request goes out
+    process.send_signal(signal.SIGINT)
+    rclpy.spin_until_future_complete(node, result, timeout_sec=10.0)
+    assert result.done(), 'the goal got no result before the node stopped'
+    assert result.result().status == GoalStatus.STATUS_ABORTED
+    assert 'shutting down' in result.result().result.error.message
+    assert process.wait(timeout=20) == 0
+    text = log.read_text()
+    assert 'Traceback' not in text and 'RCLError' not in text, text
 
 
 def test_a_goal_can_be_canceled(mission_node):
-    node, client = mission_node
+    node, client, _process, _log = mission_node
     handle = _send(node, client)
     cancel = handle.cancel_goal_async()
     rclpy.spin_until_future_complete(node, cancel, timeout_sec=10.0)
@@ -105,7 +156,7 @@ class _LostAcceptance(ActionClient):
 
 
 def test_a_lost_acceptance_still_gets_the_result(mission_node, monkeypatch):
-    node, _client = mission_node
+    node, _client, _process, _log = mission_node
     monkeypatch.setattr(plan_client, 'ACCEPTANCE_S', 1.0)
     executor = SingleThreadedExecutor()
     executor.add_node(node)

@@ -25,12 +25,13 @@ from vlpa_interfaces.msg import (ErrorCode, MissionOptions, MissionProgress, Mis
 from vlpa_interfaces.srv import ClearMission, StartMission, UploadMission
 from vlpa_planning.conversions import error, path_to_latlon
 from vlpa_planning.errors import PlanningError
-from vlpa_planning.ros_common import LATCHED, spin
+from vlpa_planning.ros_common import LATCHED, PipelineSubscription, spin
 
 from vlpa_bridge.builder import MissionOptions as BuildOptions
 from vlpa_bridge.builder import build_mission, geofence_from_bounds
 from vlpa_bridge.errors import BridgeCode, BridgeError
 from vlpa_bridge.link import LinkConfig, LinkState, MavlinkLink
+from vlpa_bridge.output_roots import default_roots, resolve_output_dir
 from vlpa_bridge.wire import compare_wire, to_wire
 from vlpa_bridge.qgc_files import read_mission_file, write_plan, write_waypoints
 
@@ -41,8 +42,9 @@ _NOTHING_SENT = (BridgeCode.INVALID_MISSION, BridgeCode.LIMIT_VIOLATION, BridgeC
 _PARAMS = (
     ('connection_url', '', 'MAVLink URL of the vehicle (udpin:/udpout:/tcp:HOST:PORT, '
      'serial:DEVICE:BAUD); empty: files only, no vehicle'),
-    ('output_root', '~/.ros/vlpa/missions', 'Folder for mission files when a request names '
-     'none; each mission gets <output_root>/<mission_id>'),
+    ('output_roots', default_roots(), 'Folders mission files may be written under (real '
+     'paths); a relative output_dir resolves under the first, a route without one gets '
+     '<first root>/<mission_id>. Default: vlpa_out in the start directory, and the temp dir'),
     ('auto_upload', False, 'Upload every refined route to the vehicle as it arrives'),
     ('firmware', 'ardupilot', 'ardupilot (home is seq 0) or px4 (items from seq 0)'),
     ('home_alt_amsl_m', 0.0, 'Home altitude above mean sea level, m (for AMSL missions)'),
@@ -66,9 +68,10 @@ def same_mission(a, b) -> bool:
         and compare_wire(to_wire(a, 'px4'), to_wire(b, 'px4'), 'px4') is None
 
 
-# Used once, to open the link: changing them later would not change it, so they are read-only.
+# Used once, to open the link: changing them later would not change it, so they are read-only;
+# output_roots too, so that no DDS peer can widen where the bridge writes.
 _READ_AT_START = {'connection_url', 'firmware', 'link_timeout_s', 'item_timeout_s',
-                  'command_timeout_s', 'retries', 'signing_key_file'}
+                  'command_timeout_s', 'retries', 'signing_key_file', 'output_roots'}
 
 
 _FIX_STATUS = {2: NavSatStatus.STATUS_FIX, 3: NavSatStatus.STATUS_FIX,
@@ -118,8 +121,8 @@ class BridgeNode(Node):
         self._fix_pub = self.create_publisher(NavSatFix, 'vehicle/fix', qos_profile_sensor_data)
         self._link = self._open_link()
         vehicle = MutuallyExclusiveCallbackGroup()
-        self.create_subscription(Route, 'route/refined', self._on_route, LATCHED,
-                                 callback_group=vehicle)
+        self._input = PipelineSubscription(self, Route, 'route/refined', self._on_route,
+                                           callback_group=vehicle)
         self.create_service(UploadMission, 'mission/upload', self._on_upload,
                             callback_group=vehicle)
         self.create_service(ClearMission, 'mission/clear', self._on_clear, callback_group=vehicle)
@@ -174,25 +177,28 @@ class BridgeNode(Node):
         return build_mission(home, route_latlon, list(route.target_pose_index), build_options)
 
     def _write_files(self, route: Route, mission) -> tuple[str, str]:
-        folder = route.output_dir
-        if not folder:
-            if route.mission_id in ('', '.', '..') or \
-                    os.path.basename(route.mission_id) != route.mission_id:
-                raise BridgeError(BridgeCode.INVALID_INPUT,
-                                  f'mission_id {route.mission_id!r} cannot name a folder under '
-                                  'output_root; give the route an output_dir')
-            folder = os.path.join(os.path.expanduser(self.get_parameter('output_root').value),
-                                  route.mission_id)
+        folder = resolve_output_dir(route.output_dir, self.get_parameter('output_roots').value,
+                                    route.mission_id)
+        plan = os.path.join(folder, 'mission.plan')
+        waypoints = os.path.join(folder, 'mission.waypoints')
+        # Both written aside first, then renamed: the folder holds the old pair or the new one,
+        # never a new .plan beside an old .waypoints (a full disk fails the second write).
+        staged = [os.path.join(folder, f'.{os.path.basename(p)}.new') for p in (plan, waypoints)]
         try:
             os.makedirs(folder, exist_ok=True)
-            plan = os.path.join(folder, 'mission.plan')
-            waypoints = os.path.join(folder, 'mission.waypoints')
             g = route.georef
-            write_plan(plan, mission, geofence_from_bounds(g.nw_lat, g.nw_lon, g.se_lat, g.se_lon),
+            write_plan(staged[0], mission,
+                       geofence_from_bounds(g.nw_lat, g.nw_lon, g.se_lat, g.se_lon),
                        firmware=self.get_parameter('firmware').value)
-            write_waypoints(waypoints, mission)
+            write_waypoints(staged[1], mission)
+            os.replace(staged[0], plan)
+            os.replace(staged[1], waypoints)
         except OSError as exc:
             raise BridgeError(BridgeCode.FILE_ERROR, f'cannot write to {folder}: {exc}') from exc
+        finally:
+            for path in staged:
+                if os.path.exists(path):
+                    os.unlink(path)
         return plan, waypoints
 
     def _on_route(self, route: Route) -> None:

@@ -7,6 +7,10 @@
     safety_margin_m: 5.0
     # Shared by the pointing node (regions) and the planners (obstacles known only as points).
     obstacle_radius_px: 28.0
+    # The mission node and the bridge write mission folders only under these (read at start;
+    # `vlpa up --output-root DIR` sets them). Unset: vlpa_out in the graph's start directory,
+    # and the system temp directory.
+    # output_roots: [/data/missions]
 
 /**/pointing:
   ros__parameters:
@@ -36,7 +40,6 @@
 /**/bridge:
   ros__parameters:
     connection_url: ""
-    output_root: ~/.ros/vlpa/missions
     auto_upload: false
     firmware: ardupilot
     max_altitude_m: 120.0

@@ -1,6 +1,6 @@
 """The `vlpa` command: run the graph, plan a mission, upload a file, benchmark.
 
-    vlpa up [--params FILE] [--namespace NS] [--record DIR]
+    vlpa up [--params FILE] [--namespace NS] [--record DIR] [--output-root DIR ...]
     vlpa plan --image TILE --bounds NW_LAT,NW_LON,SE_LAT,SE_LON --instruction TEXT --out DIR
     vlpa demo [--out DIR]
     vlpa replay BAG [--topics TOPIC ...] [--namespace NS] [--rate R]
@@ -15,7 +15,7 @@ import signal
 import sys
 import threading
 
-from vlpa_bringup.graph import NODES, GraphError, Supervisor, recorder
+from vlpa_bringup.graph import NODES, GraphError, Supervisor, output_roots_args, recorder
 
 log = logging.getLogger('vlpa')
 
@@ -28,6 +28,9 @@ def _add_graph_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--namespace', default='/vlpa', help='namespace of the graph (/vlpa)')
     parser.add_argument('--record', metavar='DIR',
                         help='record every topic of the graph into a rosbag2 bag in DIR')
+    parser.add_argument('--output-root', metavar='DIR', action='append', default=[],
+                        help='the graph writes mission folders only under DIR (repeatable; '
+                        'default: vlpa_out here and the temp directory)')
 
 
 def _stop_event() -> threading.Event:
@@ -42,7 +45,8 @@ def cmd_up(args) -> int:
     from vlpa_bringup.ros_session import RosSession
     stop = _stop_event()
     nodes = (recorder(args.record),) + NODES if args.record else NODES
-    supervisor = Supervisor(namespace=args.namespace, params_file=args.params, nodes=nodes)
+    supervisor = Supervisor(namespace=args.namespace, params_file=args.params, nodes=nodes,
+                            extra_args=output_roots_args(args.output_root))
     with RosSession(args.namespace) as session:
         try:
             supervisor.start()

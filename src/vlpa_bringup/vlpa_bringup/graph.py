@@ -3,6 +3,7 @@
 Plain Python (no rclpy): readiness is checked by the caller, which owns a ROS context.
 """
 import ctypes
+import json
 import logging
 import os
 import signal
@@ -37,8 +38,16 @@ NODES = (
     NodeSpec('astar', 'vlpa_planning.astar_node', publishes=('route/refined', 'path', 'grid')),
     NodeSpec('bridge', 'vlpa_bridge.bridge_node',
              publishes=('mission/status', 'mission/progress', 'vehicle/fix')),
-    NodeSpec('mission', 'vlpa_bringup.mission_node', publishes=('mission_request',)),
+    NodeSpec('mission', 'vlpa_bringup.mission_node',
+             publishes=('mission_request', 'mission/active')),
 )
+
+
+def output_roots_args(roots: list[str]) -> tuple[str, ...]:
+    """Node arguments that confine mission folders to `roots` (none: the nodes' default)."""
+    if not roots:
+        return ()
+    return ('-p', f'output_roots:={json.dumps([os.path.abspath(r) for r in roots])}')
 
 
 def recorder(bag_dir: str) -> NodeSpec:

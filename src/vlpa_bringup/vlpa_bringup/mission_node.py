@@ -9,15 +9,20 @@ import threading
 import time
 import traceback
 import uuid
+from dataclasses import dataclass
 
 import rclpy
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
+from rclpy.action.server import ServerGoalHandle
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
+from rclpy.qos import QoSProfile
 from rcl_interfaces.msg import IntegerRange, ParameterDescriptor
 from vlpa_bridge.errors import BridgeError
+from vlpa_bridge.output_roots import default_roots, resolve_output_dir
 from vlpa_interfaces.action import PlanMission
-from vlpa_interfaces.msg import ErrorCode, MissionRequest, MissionStatus, Route, Scene
+from vlpa_interfaces.msg import (ActiveMissions, ErrorCode, MissionRequest, MissionStatus, Route,
+                                 Scene)
 from vlpa_interfaces.srv import UploadMission
 from vlpa_planning.conversions import error
 from vlpa_planning.ros_common import LATCHED, spin
@@ -32,6 +37,16 @@ STAGES = (('scene', 'perception', 0.3), ('ordered', 'ordering', 0.5),
           ('refined', 'refinement', 0.7), ('status', 'mission', 0.85))
 
 
+@dataclass
+class _Run:
+    """One goal in flight: its stage is named in its errors and heartbeats."""
+    handle: ServerGoalHandle
+    mission_id: str
+    started: float
+    stage: str = 'perception'
+    progress: float = 0.0
+
+
 class MissionNode(Node):
 
     def __init__(self):
@@ -41,6 +56,11 @@ class MissionNode(Node):
         self.declare_parameter('upload_timeout_s', 60.0, ParameterDescriptor(
             description='Time limit of the transfer to the vehicle, seconds: the bridge cancels '
                         'it then and the goal fails with TIMEOUT'))
+        self.declare_parameter('output_roots', default_roots(), ParameterDescriptor(
+            description='Folders a goal\'s output_dir may lie under (real paths); a relative '
+                        'one resolves under the first, an empty one is <first root>/<mission '
+                        'id>. Default: vlpa_out in the start directory, and the temp dir',
+            read_only=True))
         self.declare_parameter('max_missions', 4, ParameterDescriptor(
             description='Missions planned at once; more goals are rejected', read_only=True,
             integer_range=[IntegerRange(from_value=1, to_value=MAX_MISSIONS)]))
@@ -48,6 +68,10 @@ class MissionNode(Node):
         self._answers: dict[str, dict] = {}
         self._cond = threading.Condition()
         self._request_pub = self.create_publisher(MissionRequest, 'mission_request', LATCHED)
+        # Only the latest list matters: a restarted node must not see an old one.
+        self._active_pub = self.create_publisher(ActiveMissions, 'mission/active', QoSProfile(
+            depth=1, reliability=LATCHED.reliability, durability=LATCHED.durability))
+        self._publish_active()
         for key, topic, kind in (('scene', 'scene', Scene), ('ordered', 'route/ordered', Route),
                                  ('refined', 'route/refined', Route),
                                  ('status', 'mission/status', MissionStatus)):
@@ -57,6 +81,10 @@ class MissionNode(Node):
                                           callback_group=self._group)
         self._active = 0
         self._active_lock = threading.Lock()
+        self._running: dict[str, _Run] = {}
+        self._stopping = False
+        self.create_timer(PlanMission.Feedback.HEARTBEAT_S, self._heartbeat,
+                          callback_group=self._group)
         self._server = ActionServer(
             self, PlanMission, 'plan_mission', execute_callback=self._execute,
             goal_callback=self._on_goal,
@@ -82,86 +110,127 @@ class MissionNode(Node):
                 self._answers[msg.mission_id].setdefault(key, msg)
                 self._cond.notify_all()
 
-    def _wait(self, goal_handle, mission_id: str, key: str, timeout_s: float):
+    def before_shutdown(self, wait_s: float = 3.0) -> None:
+        """End every running goal with CANCELED (status aborted: no client asked) while the
+        node can still send results, waiting at most `wait_s` for them."""
+        deadline = time.monotonic() + wait_s
+        with self._cond:
+            self._stopping = True
+            self._cond.notify_all()
+            while self._running and time.monotonic() < deadline:
+                self._cond.wait(0.05)
+        # rclpy sends a result once the goal's callback has returned, just after this empties.
+        time.sleep(0.2)
+
+    def _heartbeat(self) -> None:
+        with self._cond:
+            runs = list(self._running.values())
+        for run in runs:
+            if run.handle.is_active:
+                run.handle.publish_feedback(PlanMission.Feedback(
+                    stage=run.stage, progress=run.progress,
+                    elapsed_s=time.monotonic() - run.started, message=f'{run.stage} running',
+                    heartbeat=True))
+
+    def _publish_active(self) -> None:
+        """Tell the stages which missions are in flight (before a mission's request, after its
+        end): a restarted stage works only on those (vlpa_planning.inflight)."""
+        with self._cond:
+            msg = ActiveMissions(mission_ids=sorted(self._answers))
+            msg.header.stamp = self.get_clock().now().to_msg()
+            self._active_pub.publish(msg)
+
+    def _wait(self, run: _Run, key: str, timeout_s: float):
         deadline = time.monotonic() + timeout_s
         with self._cond:
-            while key not in self._answers[mission_id]:
-                if goal_handle.is_cancel_requested or not rclpy.ok():
+            while key not in self._answers[run.mission_id]:
+                if run.handle.is_cancel_requested or self._stopping or not rclpy.ok():
                     return 'canceled'
                 left = deadline - time.monotonic()
                 if left <= 0:
                     return None
                 self._cond.wait(min(left, 0.1))
-            return self._answers[mission_id][key]
+            return self._answers[run.mission_id][key]
 
     def _execute(self, goal_handle):
-        mission_id = uuid.uuid4().hex[:12]
-        result = PlanMission.Result(mission_id=mission_id)
-        stage = ['perception']  # the stage running, named in the error of an unexpected failure
+        run = _Run(goal_handle, uuid.uuid4().hex[:12], time.monotonic())
+        result = PlanMission.Result(mission_id=run.mission_id)
         with self._cond:
-            self._answers[mission_id] = {}
+            self._answers[run.mission_id] = {}
+            self._running[run.mission_id] = run
+        self._publish_active()
         try:
-            return self._plan(goal_handle, result, stage)
+            return self._plan(run, result)
         except Exception as exc:  # a bug must end the goal with a code, not an empty result
-            self.get_logger().error(f'mission {mission_id}: {stage[0]}: '
+            self.get_logger().error(f'mission {run.mission_id}: {run.stage}: '
                                     f'{traceback.format_exc()}')
-            return self._finish(goal_handle, result, stage[0], error(
-                ErrorCode.UNKNOWN, f'{stage[0]} failed: {type(exc).__name__}: {exc}'))
+            return self._finish(run, result, run.stage, error(
+                ErrorCode.UNKNOWN, f'{run.stage} failed: {type(exc).__name__}: {exc}'))
         finally:
             with self._cond:
-                self._answers.pop(result.mission_id, None)
+                self._answers.pop(run.mission_id, None)
+                self._running.pop(run.mission_id, None)
+                self._cond.notify_all()
+            self._publish_active()
             with self._active_lock:
                 self._active -= 1
 
-    def _plan(self, goal_handle, result, stage):
-        goal = goal_handle.request
-        mission_id = result.mission_id
-        started = time.monotonic()
+    def _plan(self, run: _Run, result):
+        goal = run.handle.request
         times = {}
-        self._request_pub.publish(self._request(mission_id, goal))
-        self.get_logger().info(f'mission {mission_id}: planning "{goal.instruction[:60]}"')
+        try:
+            output_dir = resolve_output_dir(goal.output_dir,
+                                            self.get_parameter('output_roots').value,
+                                            run.mission_id)
+        except BridgeError as exc:
+            return self._finish(run, result, 'mission', error(exc.code, exc.message))
+        self._request_pub.publish(self._request(run.mission_id, goal, output_dir))
+        self.get_logger().info(f'mission {run.mission_id}: planning "{goal.instruction[:60]}"')
         timeout = self.get_parameter('stage_timeout_s').value
         answers = {}
-        stage_start = started
+        stage_start = run.started
         for key, name, progress in STAGES:
-            stage[0] = name
-            answer = self._wait(goal_handle, mission_id, key, timeout)
+            run.stage = name
+            answer = self._wait(run, key, timeout)
             if answer == 'canceled':
-                return self._finish(goal_handle, result, stage[0], error(
-                    ErrorCode.CANCELED, f'canceled during {stage[0]}'), canceled=True)
+                why = 'the mission node is shutting down' if self._stopping else 'canceled'
+                return self._finish(run, result, name, error(
+                    ErrorCode.CANCELED, f'{why} during {name}'))
             if answer is None:
-                return self._finish(goal_handle, result, stage[0], error(
-                    ErrorCode.TIMEOUT, f'no {stage[0]} answer within {timeout:.0f} s'))
+                return self._finish(run, result, name, error(
+                    ErrorCode.TIMEOUT, f'no {name} answer within {timeout:.0f} s'))
             answers[key] = answer
             now = time.monotonic()
-            times[stage[0]] = now - stage_start
+            times[name] = now - stage_start
             stage_start = now
             if key in ('ordered', 'refined'):
                 result.route = answer
             if _failed(key, answer):
-                return self._finish(goal_handle, result, stage[0], answer.error)
-            self._feedback(goal_handle, stage[0], progress, started, _stage_message(key, answer))
+                return self._finish(run, result, name, answer.error)
+            self._feedback(run, name, progress, _stage_message(key, answer))
         status = answers['status']
         result.output_files = [f for f in (status.plan_file, status.waypoints_file) if f]
         if goal.upload:
-            stage[0] = 'upload'
-            self._feedback(goal_handle, 'upload', 0.9, started, 'uploading to the vehicle')
+            self._feedback(run, 'upload', 0.9, 'uploading to the vehicle')
             upload_error = self._upload_route(result.route)
             times['upload'] = time.monotonic() - stage_start
             if upload_error.code != ErrorCode.SUCCESS:
-                return self._finish(goal_handle, result, 'upload', upload_error)
-        stage[0] = 'mission'
-        result.output_files += self._write_outputs(goal, answers, times, status)
-        self._feedback(goal_handle, 'done', 1.0, started, 'mission planned')
-        return self._finish(goal_handle, result, '', error())
+                return self._finish(run, result, 'upload', upload_error)
+        run.stage = 'mission'
+        try:
+            result.output_files += self._write_outputs(goal, answers, times, status)
+        except BridgeError as exc:  # summary.json: a full disk, a folder gone
+            return self._finish(run, result, 'mission', error(exc.code, exc.message))
+        self._feedback(run, 'done', 1.0, 'mission planned')
+        return self._finish(run, result, '', error())
 
-    def _request(self, mission_id: str, goal) -> MissionRequest:
+    def _request(self, mission_id: str, goal, output_dir: str) -> MissionRequest:
         return MissionRequest(
             mission_id=mission_id, instruction=goal.instruction, image=goal.image,
             image_path=goal.image_path, georef=goal.georef, has_home=goal.has_home,
             home_lat=goal.home_lat, home_lon=goal.home_lon,
             override_options=goal.override_options, options=goal.options,
-            output_dir=goal.output_dir)
+            output_dir=output_dir)
 
     def _upload_route(self, route: Route) -> ErrorCode:
         timeout = self.get_parameter('upload_timeout_s').value
@@ -172,10 +241,14 @@ class MissionNode(Node):
         future.add_done_callback(lambda _f: done.set())
         # The bridge cancels the transfer at `timeout` itself; the readback follows, and takes
         # about as long again. Past that the bridge is not answering at all.
-        answer_within = 2.0 * timeout + 10.0
-        if not done.wait(answer_within):
-            return error(ErrorCode.TIMEOUT, f'the bridge did not answer the upload within '
-                         f'{answer_within:.0f} s; the vehicle may hold part of it')
+        answer_within = time.monotonic() + 2.0 * timeout + 10.0
+        while not done.wait(0.1):
+            if self._stopping:
+                return error(ErrorCode.CANCELED, 'the mission node is shutting down during the '
+                             'upload; the vehicle may hold part of the mission')
+            if time.monotonic() > answer_within:
+                return error(ErrorCode.TIMEOUT, f'the bridge did not answer the upload within '
+                             f'{2.0 * timeout + 10.0:.0f} s; the vehicle may hold part of it')
         return future.result().error
 
     def _write_outputs(self, goal, answers, times, status) -> list[str]:
@@ -194,21 +267,22 @@ class MissionNode(Node):
         write_summary(summary, answers['scene'], answers['refined'], status, times, warnings)
         return [p for p in (picture, summary) if p]
 
-    def _feedback(self, goal_handle, stage, progress, started, message):
-        goal_handle.publish_feedback(PlanMission.Feedback(
-            stage=stage, progress=progress, elapsed_s=time.monotonic() - started,
+    def _feedback(self, run: _Run, stage: str, progress: float, message: str):
+        run.stage, run.progress = stage, progress
+        run.handle.publish_feedback(PlanMission.Feedback(
+            stage=stage, progress=progress, elapsed_s=time.monotonic() - run.started,
             message=message))
 
-    def _finish(self, goal_handle, result, stage, err, canceled=False):
+    def _finish(self, run: _Run, result, stage, err):
         result.failed_stage = stage if err.code != ErrorCode.SUCCESS else ''
         result.error = err
         result.route.error = err if err.code != ErrorCode.SUCCESS else result.route.error
-        if canceled:
-            goal_handle.canceled()
+        if run.handle.is_cancel_requested:
+            run.handle.canceled()
         elif err.code == ErrorCode.SUCCESS:
-            goal_handle.succeed()
-        else:
-            goal_handle.abort()
+            run.handle.succeed()
+        else:  # failures, and a goal ended by the node's shutdown (not a client's cancel)
+            run.handle.abort()
         if result.failed_stage:
             self.get_logger().warning(f'mission {result.mission_id}: {err.name} at {stage}: '
                                       f'{err.message}')

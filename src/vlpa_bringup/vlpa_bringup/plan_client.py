@@ -14,12 +14,16 @@ from unique_identifier_msgs.msg import UUID
 from vlpa_interfaces.action import PlanMission
 from vlpa_interfaces.msg import ErrorCode, GeoReference
 
-from vlpa_bringup.graph import NODES, GraphError, Supervisor, default_params_file, recorder
+from vlpa_bringup.graph import (NODES, GraphError, Supervisor, default_params_file,
+                                output_roots_args, recorder)
 from vlpa_bringup.ros_session import RosSession
 
 
 DISCOVERY_S = 5.0
 ACCEPTANCE_S = 10.0
+# The server sends a heartbeat every PlanMission.Feedback.HEARTBEAT_S while a goal runs; this
+# long without one, it is gone (dead, stopped or cut off from us).
+SILENCE_S = 10.0
 
 
 def _floats(text: str, count: int, what: str) -> list[float]:
@@ -101,16 +105,28 @@ def send_goal(session: RosSession, client: ActionClient, goal, stop, timeout_s: 
               on_feedback=None, say=print):
     """Send one goal and wait for its result; a set `stop` event cancels the goal. After a
     lost acceptance (see `accepted_goal`) the result is asked for again every ACCEPTANCE_S
-    until an answer gets through."""
+    until an answer gets through. GraphError when the server goes silent (SILENCE_S) or past
+    `timeout_s`. `on_feedback` gets every feedback but the heartbeats."""
     started = time.monotonic()
-    handle, acceptance_lost = accepted_goal(session.executor, client, goal, on_feedback, say)
+    heard = [started]
+
+    def on_message(msg):
+        heard[0] = time.monotonic()
+        if on_feedback is not None and not msg.feedback.heartbeat:
+            on_feedback(msg)
+    handle, acceptance_lost = accepted_goal(session.executor, client, goal, on_message, say)
     result = handle.get_result_async()
-    asked = time.monotonic()
+    asked = heard[0] = time.monotonic()
     deadline = started + timeout_s
     while not result.done():
         if acceptance_lost and time.monotonic() - asked > ACCEPTANCE_S:
             result = handle.get_result_async()
             asked = time.monotonic()
+        # After a lost acceptance the feedback may not reach us either: the result asks decide.
+        if not acceptance_lost and time.monotonic() - heard[0] > SILENCE_S:
+            raise GraphError(f'the plan_mission server went silent: no heartbeat for '
+                             f'{SILENCE_S:.0f} s (its node died, is stopped, or lost DDS '
+                             'connectivity); the mission\'s state is unknown')
         if stop.is_set():
             cancel = handle.cancel_goal_async()
             session.executor.spin_until_future_complete(cancel, timeout_sec=5.0)
@@ -131,10 +147,12 @@ def send_goal(session: RosSession, client: ActionClient, goal, stop, timeout_s: 
 
 @contextmanager
 def planning_graph(namespace: str, params_file: str | None, stop, say=print,
-                   record: str | None = None, own_options: str = ''):
+                   record: str | None = None, own_options: str = '',
+                   output_roots: tuple[str, ...] = ()):
     """(session, plan_mission client) on the running graph, or on one started for the block
-    (recording every topic into the bag folder `record` when given). `own_options` names the
-    options that need a graph of our own (a running one is then an error)."""
+    (recording every topic into the bag folder `record` when given, writing mission folders
+    under `output_roots`). `own_options` names the options that need a graph of our own (a
+    running one is then an error)."""
     supervisor = None
     with RosSession(namespace) as session:
         client = ActionClient(session.node, PlanMission, 'plan_mission')
@@ -150,7 +168,8 @@ def planning_graph(namespace: str, params_file: str | None, stop, say=print,
                 say(f'vlpa plan: starting a graph in {namespace} for this call')
                 nodes = (recorder(record),) + NODES if record else NODES
                 supervisor = Supervisor(namespace=namespace, params_file=params_file,
-                                        nodes=nodes)
+                                        nodes=nodes, extra_args=output_roots_args(
+                                            list(output_roots)))
                 supervisor.start()
                 session.wait_for_nodes(supervisor, stop, timeout_s=120.0)
                 if record:
@@ -185,11 +204,14 @@ def run_plan(args, stop) -> int:
     os.makedirs(goal.output_dir, exist_ok=True)
     own = ', '.join(flag for flag, value in (('--record', args.record),
                                              ('--backend', args.backend),
-                                             ('--connection', args.connection)) if value)
+                                             ('--connection', args.connection),
+                                             ('--output-root', args.output_root)) if value)
     params = _params_overlay(args)
     try:
+        # A graph of our own writes where --out says, and under any --output-root.
+        roots = (goal.output_dir, *args.output_root)
         with planning_graph(args.namespace, params, stop, record=args.record,
-                            own_options=own) as (session, client):
+                            own_options=own, output_roots=roots) as (session, client):
             started = time.monotonic()
             return _report(send_goal(session, client, goal, stop, args.timeout,
                                      _print_feedback(started)))

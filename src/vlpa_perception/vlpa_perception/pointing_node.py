@@ -16,7 +16,7 @@ from vlpa_interfaces.srv import ParseInstruction, PointObjects
 from vlpa_planning.conversions import (default_home_pixel, error, georef_from_msg,
                                        pointed_object)
 from vlpa_planning.errors import PlanningError
-from vlpa_planning.ros_common import LATCHED, spin
+from vlpa_planning.ros_common import LATCHED, PipelineSubscription, spin
 
 from vlpa_perception.errors import PerceptionCode, PerceptionError
 from vlpa_perception.instruction import parse_instruction
@@ -137,8 +137,8 @@ class PointingNode(Node):
                 description=description, read_only=name in _READ_AT_START))
         self._scene_pub = self.create_publisher(Scene, 'scene', LATCHED)
         work = MutuallyExclusiveCallbackGroup()
-        self.create_subscription(MissionRequest, 'mission_request', self._on_request, LATCHED,
-                                 callback_group=work)
+        self._input = PipelineSubscription(self, MissionRequest, 'mission_request',
+                                           self._on_request, callback_group=work)
         self.create_service(PointObjects, 'point_objects', self._on_point, callback_group=work)
         self.create_service(ParseInstruction, 'parse_instruction', self._on_parse,
                             callback_group=ReentrantCallbackGroup())

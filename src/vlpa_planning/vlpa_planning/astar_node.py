@@ -18,8 +18,8 @@ from vlpa_planning.conversions import (MAP_FRAME, error, fill_route_geometry, ge
                                        path_from_pixels, path_to_pixels, route_from)
 from vlpa_planning.errors import PlanningError
 from vlpa_planning.planner import orbit_conflicts, plan_leg, refine_route, warm_up
-from vlpa_planning.ros_common import (LATCHED, declare_grid_parameters, grid_of, spin,
-                                      stage_error)
+from vlpa_planning.ros_common import (LATCHED, PipelineSubscription, declare_grid_parameters,
+                                      grid_of, spin, stage_error)
 
 
 def occupancy_msg(grid, home_px, stamp) -> OccupancyGrid:
@@ -65,7 +65,7 @@ class AstarNode(Node):
         self._route_pub = self.create_publisher(Route, 'route/refined', LATCHED)
         self._path_pub = self.create_publisher(Path, 'path', LATCHED)
         self._grid_pub = self.create_publisher(OccupancyGrid, 'grid', LATCHED)
-        self.create_subscription(Route, 'route/ordered', self._on_ordered, LATCHED)
+        self._input = PipelineSubscription(self, Route, 'route/ordered', self._on_ordered)
         self.create_service(GetPlan, 'plan_path', self._on_plan_path)
 
     def refine(self, ordered: Route):

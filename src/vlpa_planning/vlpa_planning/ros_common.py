@@ -1,17 +1,22 @@
-"""What every vlpa node shares: how it runs, the latched QoS, the planning grid parameters,
-how a failing stage becomes its error code."""
+"""What every vlpa node shares: how it runs, the latched QoS, how it subscribes to a pipeline
+topic, the planning grid parameters, how a failing stage becomes its error code."""
+import signal
+import threading
+import time
 import traceback
 
 import rclpy
 from rclpy.executors import (ExternalShutdownException, MultiThreadedExecutor,
                              SingleThreadedExecutor)
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
-from vlpa_interfaces.msg import ErrorCode
+from vlpa_interfaces.msg import ActiveMissions, ErrorCode
 
 from vlpa_planning.conversions import error, obstacle_grid
 from vlpa_planning.errors import PlanningError
+from vlpa_planning.inflight import RUN, InFlightGate
 
 # State-like outputs (scene, routes, path, grid, mission status): late joiners and RViz get the
 # latest ones. Depth 10 keeps the last few missions when several run at once.
@@ -19,14 +24,69 @@ LATCHED = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
+class PipelineSubscription:
+    """A latched subscription to a stage's input that works on latched history only for
+    missions still in flight (vlpa_planning.inflight): a restarted node finishes the missions
+    running, and never re-plans or re-uploads finished ones."""
+
+    def __init__(self, node: Node, msg_type, topic: str, callback, callback_group=None):
+        self._node = node
+        self._callback = callback
+        self._lock = threading.Lock()
+        self._gate = InFlightGate(time.time_ns())
+        # The same callback group as the input, so a released message never runs beside it.
+        node.create_subscription(ActiveMissions, 'mission/active', self._on_active, LATCHED,
+                                 callback_group=callback_group)
+        node.create_subscription(msg_type, topic, self._on_message, LATCHED,
+                                 callback_group=callback_group)
+
+    def _on_message(self, msg, info) -> None:
+        with self._lock:
+            verdicts = self._gate.admit(msg.mission_id, info.get('source_timestamp') or 0, msg)
+            if not verdicts:
+                self._node.get_logger().info(
+                    f'mission {msg.mission_id}: latched from before this node started; waiting '
+                    'for mission/active to say whether it is still in flight')
+        self._carry_out(verdicts)
+
+    def _on_active(self, msg: ActiveMissions) -> None:
+        with self._lock:
+            verdicts = self._gate.update(msg.mission_ids)
+        self._carry_out(verdicts)
+
+    def _carry_out(self, verdicts) -> None:
+        for verdict in verdicts:
+            if verdict.action == RUN:
+                if verdict.reason != 'live':
+                    self._node.get_logger().info(f'mission {verdict.mission_id}: resuming '
+                                                 f'({verdict.reason})')
+                self._callback(verdict.item)
+            else:
+                self._node.get_logger().info(f'mission {verdict.mission_id}: not worked on: '
+                                             f'{verdict.reason}')
+
+
 def spin(node_class, args=None, threads: int = 1) -> None:
     """Run one node until Ctrl-C, SIGTERM or shutdown, then destroy it and shut rclpy down.
 
     `threads` > 1 runs its callbacks on a multi-threaded executor (long work in one callback
-    group does not block the others).
+    group does not block the others). On SIGINT/SIGTERM a node's `before_shutdown()`, where it
+    has one, runs first, while it can still answer (the mission node ends its goals).
     """
-    rclpy.init(args=args)
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     node = executor = None
+
+    def stop():
+        if node is not None and hasattr(node, 'before_shutdown'):
+            node.before_shutdown()
+        rclpy.try_shutdown()
+
+    def on_signal(_signum, _frame):
+        # Not in the handler itself: the executor must keep spinning to send what the node
+        # answers before it stops.
+        threading.Thread(target=stop, daemon=True).start()
+    for signum in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(signum, on_signal)
     try:
         node = node_class()
         executor = MultiThreadedExecutor(num_threads=threads) if threads > 1 else \

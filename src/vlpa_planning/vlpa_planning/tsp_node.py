@@ -12,8 +12,8 @@ from vlpa_interfaces.srv import OrderWaypoints
 
 from vlpa_planning.conversions import error, fill_route_geometry, georef_from_msg, route_from
 from vlpa_planning.planner import order_targets, warm_up
-from vlpa_planning.ros_common import (LATCHED, declare_grid_parameters, grid_of, spin,
-                                      stage_error)
+from vlpa_planning.ros_common import (LATCHED, PipelineSubscription, declare_grid_parameters,
+                                      grid_of, spin, stage_error)
 
 
 class TspNode(Node):
@@ -32,7 +32,7 @@ class TspNode(Node):
             description='Time the TSP solver may use beyond exact small cases, seconds',
             floating_point_range=[FloatingPointRange(from_value=0.001, to_value=60.0)]))
         self._pub = self.create_publisher(Route, 'route/ordered', LATCHED)
-        self.create_subscription(Scene, 'scene', self._on_scene, LATCHED)
+        self._input = PipelineSubscription(self, Scene, 'scene', self._on_scene)
         self.create_service(OrderWaypoints, 'order_waypoints', self._on_order)
 
     def _closed(self, scene: Scene) -> bool:
