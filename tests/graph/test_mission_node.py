@@ -29,13 +29,16 @@ from vlpa_bringup.plan_client import accepted_goal
 
 
 @pytest.fixture
-def mission_node(tmp_path):
+def mission_node(tmp_path, request):
+    """Parameters beyond stage_timeout_s:=2.0 come from the test's `params` mark."""
+    marker = request.node.get_closest_marker('params')
+    params = ['stage_timeout_s:=2.0', *(marker.args if marker else ())]
     namespace = f'/vlpa_m{uuid.uuid4().hex[:6]}'
     log = tmp_path / 'mission_node.log'
     with open(log, 'w') as err:
         process = subprocess.Popen(
             [sys.executable, '-m', 'vlpa_bringup.mission_node', '--ros-args',
-             '-r', f'__ns:={namespace}', '-p', 'stage_timeout_s:=2.0'],
+             '-r', f'__ns:={namespace}', *(a for p in params for a in ('-p', p))],
             stderr=err, env={**os.environ, 'PYTHONFAULTHANDLER': '1'})
     rclpy.init()
     node = rclpy.create_node('mission_test_client', namespace=namespace)
@@ -130,6 +133,50 @@ def test_a_shutdown_during_a_goal_aborts_it_cleanly(mission_node):
     assert process.wait(timeout=20) == 0
     text = log.read_text()
     assert 'Traceback' not in text and 'RCLError' not in text, text
+
+
+@pytest.mark.params('max_missions:=1', 'queue_limit:=1')
+def test_goals_beyond_max_missions_wait_in_a_queue_and_past_it_are_told_why(mission_node):
+    node, client, _process, _log = mission_node
+    feedback = {'first': [], 'second': []}
+    first = _send(node, client, on_feedback=lambda m: feedback['first'].append(m.feedback))
+    second = _send(node, client, on_feedback=lambda m: feedback['second'].append(m.feedback))
+    third = _send(node, client)
+    results = [h.get_result_async() for h in (first, second, third)]
+    done_at = {}
+    deadline = time.monotonic() + 20
+    while len(done_at) < 3 and time.monotonic() < deadline:
+        rclpy.spin_once(node, timeout_sec=0.1)
+        for k, future in enumerate(results):
+            if future.done() and k not in done_at:
+                done_at[k] = time.monotonic()
+    assert len(done_at) == 3, 'not every goal ended'
+    full = results[2].result()
+    assert full.status == GoalStatus.STATUS_ABORTED
+    assert full.result.error.code == ErrorCode.NOT_READY
+    assert 'queue is full' in full.result.error.message
+    for future in results[:2]:  # each waited for its own stage and timed out there
+        assert future.result().result.error.code == ErrorCode.TIMEOUT
+    assert done_at[2] < done_at[0] < done_at[1], 'the queued goal ran before the first ended'
+    queued = [f for f in feedback['second'] if f.stage == 'queued']
+    assert queued and 'queued: 1 of 1 waiting, 1 missions running' in queued[0].message
+    assert not any(f.stage == 'queued' for f in feedback['first'])
+
+
+@pytest.mark.params('max_missions:=1')
+def test_a_queued_goal_can_be_canceled_before_it_runs(mission_node):
+    node, client, _process, _log = mission_node
+    first, second = _send(node, client), _send(node, client)
+    cancel = second.cancel_goal_async()
+    rclpy.spin_until_future_complete(node, cancel, timeout_sec=10.0)
+    future = second.get_result_async()
+    rclpy.spin_until_future_complete(node, future, timeout_sec=1.5)  # before the first ends
+    assert future.done(), 'the canceled goal waited for a slot'
+    assert future.result().status == GoalStatus.STATUS_CANCELED
+    assert future.result().result.error.message == 'canceled while queued'
+    rest = first.get_result_async()
+    rclpy.spin_until_future_complete(node, rest, timeout_sec=10.0)
+    assert rest.result().result.error.code == ErrorCode.TIMEOUT
 
 
 def test_a_goal_can_be_canceled(mission_node):

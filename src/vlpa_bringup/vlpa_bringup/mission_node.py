@@ -9,10 +9,11 @@ import threading
 import time
 import traceback
 import uuid
+from collections import deque
 from dataclasses import dataclass
 
 import rclpy
-from rclpy.action import ActionServer, CancelResponse, GoalResponse
+from rclpy.action import ActionServer, CancelResponse
 from rclpy.action.server import ServerGoalHandle
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
@@ -62,8 +63,12 @@ class MissionNode(Node):
                         'id>. Default: vlpa_out in the start directory, and the temp dir',
             read_only=True))
         self.declare_parameter('max_missions', 4, ParameterDescriptor(
-            description='Missions planned at once; more goals are rejected', read_only=True,
+            description='Missions planned at once; more goals wait in a queue', read_only=True,
             integer_range=[IntegerRange(from_value=1, to_value=MAX_MISSIONS)]))
+        self.declare_parameter('queue_limit', 16, ParameterDescriptor(
+            description='Goals that may wait for a free slot; a goal past it ends at once with '
+                        'NOT_READY saying the queue is full', read_only=True,
+            integer_range=[IntegerRange(from_value=0, to_value=1000)]))
         self._group = ReentrantCallbackGroup()
         self._answers: dict[str, dict] = {}
         self._cond = threading.Condition()
@@ -79,27 +84,81 @@ class MissionNode(Node):
                                      LATCHED, callback_group=self._group)
         self._upload = self.create_client(UploadMission, 'mission/upload',
                                           callback_group=self._group)
-        self._active = 0
-        self._active_lock = threading.Lock()
+        self._slots = 0  # goals executing, at most max_missions
+        self._queue: deque[ServerGoalHandle] = deque()  # accepted goals waiting for a slot
+        self._unslotted: dict[bytes, ErrorCode] = {}  # goal id -> why it ends without a slot
+        self._slot_lock = threading.Lock()
         self._running: dict[str, _Run] = {}
         self._stopping = False
         self.create_timer(PlanMission.Feedback.HEARTBEAT_S, self._heartbeat,
                           callback_group=self._group)
         self._server = ActionServer(
             self, PlanMission, 'plan_mission', execute_callback=self._execute,
-            goal_callback=self._on_goal,
-            cancel_callback=lambda _goal: CancelResponse.ACCEPT, callback_group=self._group)
+            handle_accepted_callback=self._on_accepted, cancel_callback=self._on_cancel,
+            callback_group=self._group)
         self.get_logger().info('serving plan_mission')
 
-    def _on_goal(self, _goal) -> GoalResponse:
-        """Accept while a worker thread is free for the goal (each waits in its own thread)."""
+    def _on_accepted(self, goal_handle: ServerGoalHandle) -> None:
+        """Execute while a slot is free (each running goal waits in its own executor thread),
+        else queue; past queue_limit the goal ends at once, saying why."""
         limit = self.get_parameter('max_missions').value
-        with self._active_lock:
-            if self._active >= limit:
-                self.get_logger().warning(f'rejecting a goal: {limit} missions already run')
-                return GoalResponse.REJECT
-            self._active += 1
-        return GoalResponse.ACCEPT
+        with self._slot_lock:
+            if self._slots < limit:
+                self._slots += 1
+            elif len(self._queue) < self.get_parameter('queue_limit').value:
+                self._queue.append(goal_handle)
+                goal_handle = None
+            else:
+                self._unslotted[bytes(goal_handle.goal_id.uuid)] = error(
+                    ErrorCode.NOT_READY, f'the mission queue is full: {limit} missions run and '
+                    f'{len(self._queue)} wait (queue_limit); try again later')
+        if goal_handle is not None:
+            goal_handle.execute()
+        self._queue_feedback()
+
+    def _on_cancel(self, goal_handle: ServerGoalHandle) -> CancelResponse:
+        if self._end_queued([goal_handle], error(ErrorCode.CANCELED, 'canceled while queued')):
+            self._queue_feedback()
+        return CancelResponse.ACCEPT
+
+    def _end_queued(self, goal_handles, why: ErrorCode) -> int:
+        """Take these goals out of the queue and end them with `why`; how many were queued."""
+        with self._slot_lock:
+            queued = [g for g in goal_handles if g in self._queue]
+            for goal_handle in queued:
+                self._queue.remove(goal_handle)
+                self._unslotted[bytes(goal_handle.goal_id.uuid)] = why
+        for goal_handle in queued:
+            goal_handle.execute()
+        return len(queued)
+
+    def _next_in_queue(self) -> None:
+        """A slot is free: the first queued goal takes it."""
+        with self._slot_lock:
+            waiting = self._queue.popleft() if self._queue else None
+            if waiting is None:
+                self._slots -= 1
+        if waiting is not None:
+            waiting.execute()
+        self._queue_feedback()
+
+    def _queue_feedback(self, heartbeat: bool = False) -> None:
+        with self._slot_lock:
+            queue, running = list(self._queue), self._slots
+        for place, goal_handle in enumerate(queue, start=1):
+            goal_handle.publish_feedback(PlanMission.Feedback(
+                stage='queued', heartbeat=heartbeat,
+                message=f'queued: {place} of {len(queue)} waiting, {running} missions running'))
+
+    def _end_unslotted(self, goal_handle: ServerGoalHandle, why: ErrorCode):
+        """A goal refused for a full queue, canceled while queued or queued at shutdown ends
+        with its reason."""
+        if why.message == 'canceled while queued':
+            deadline = time.monotonic() + 2.0  # the cancel is taken once its callback returns
+            while not goal_handle.is_cancel_requested and time.monotonic() < deadline:
+                time.sleep(0.01)
+        run = _Run(goal_handle, '', time.monotonic(), stage='queued')
+        return self._finish(run, PlanMission.Result(), 'queued', why)
 
     def _on_answer(self, key: str, msg) -> None:
         if key == 'status' and msg.state not in (MissionStatus.STATE_FILES_WRITTEN,
@@ -114,6 +173,9 @@ class MissionNode(Node):
         """End every running goal with CANCELED (status aborted: no client asked) while the
         node can still send results, waiting at most `wait_s` for them."""
         deadline = time.monotonic() + wait_s
+        with self._slot_lock:
+            queued = list(self._queue)
+        self._end_queued(queued, error(ErrorCode.CANCELED, 'the mission node is shutting down'))
         with self._cond:
             self._stopping = True
             self._cond.notify_all()
@@ -123,6 +185,7 @@ class MissionNode(Node):
         time.sleep(0.2)
 
     def _heartbeat(self) -> None:
+        self._queue_feedback(heartbeat=True)
         with self._cond:
             runs = list(self._running.values())
         for run in runs:
@@ -153,6 +216,10 @@ class MissionNode(Node):
             return self._answers[run.mission_id][key]
 
     def _execute(self, goal_handle):
+        with self._slot_lock:
+            why = self._unslotted.pop(bytes(goal_handle.goal_id.uuid), None)
+        if why is not None:
+            return self._end_unslotted(goal_handle, why)
         run = _Run(goal_handle, uuid.uuid4().hex[:12], time.monotonic())
         result = PlanMission.Result(mission_id=run.mission_id)
         with self._cond:
@@ -172,8 +239,7 @@ class MissionNode(Node):
                 self._running.pop(run.mission_id, None)
                 self._cond.notify_all()
             self._publish_active()
-            with self._active_lock:
-                self._active -= 1
+            self._next_in_queue()
 
     def _plan(self, run: _Run, result):
         goal = run.handle.request
