@@ -5,7 +5,7 @@
     vlpa demo [--out DIR]
     vlpa replay BAG [--topics TOPIC ...] [--namespace NS] [--rate R]
     vlpa upload FILE.plan|FILE.waypoints --connection URL
-    vlpa bench planning|perception|paper [...]
+    vlpa bench planning|perception|paper|soak [...]
 """
 import argparse
 import importlib
@@ -102,7 +102,7 @@ def cmd_bench(args) -> int:
     try:
         module = importlib.import_module(f'vlpa_bringup.bench.{args.name}')
     except ModuleNotFoundError:
-        print(f'vlpa bench: no benchmark "{args.name}" (planning, perception, paper)',
+        print(f'vlpa bench: no benchmark "{args.name}" (planning, perception, paper, soak)',
               file=sys.stderr)
         return 2
     return module.main(args.rest) or 0
@@ -157,7 +157,7 @@ def build_parser() -> argparse.ArgumentParser:
                             add_help=False)
     upload.add_argument('rest', nargs=argparse.REMAINDER)
     upload.set_defaults(func=cmd_upload)
-    bench = sub.add_parser('bench', help='benchmarks: planning, perception, paper')
+    bench = sub.add_parser('bench', help='benchmarks: planning, perception, paper, soak')
     bench.add_argument('name')
     bench.add_argument('rest', nargs=argparse.REMAINDER)
     bench.set_defaults(func=cmd_bench)

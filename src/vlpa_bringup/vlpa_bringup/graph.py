@@ -106,6 +106,11 @@ class Supervisor:
                 for c in self._children}
 
     @property
+    def pids(self) -> dict[str, int]:
+        """The process id of each running node, by its short name (for memory checks)."""
+        return {c.spec.name: c.process.pid for c in self._children if c.process}
+
+    @property
     def topics(self) -> list[str]:
         """Every topic the supervised nodes publish, absolute."""
         return [topic for topics in self.publishes.values() for topic in topics]
