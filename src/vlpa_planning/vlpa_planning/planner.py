@@ -12,7 +12,6 @@ Nothing is dropped: an unreachable target fails the call with NO_VALID_PATH nami
 
 import math
 import threading
-import weakref
 from dataclasses import dataclass
 from typing import Optional, Sequence
 
@@ -25,8 +24,7 @@ from vlpa_planning.grid import ObstacleGrid
 
 Point = tuple[float, float]
 
-_searches: 'weakref.WeakKeyDictionary[ObstacleGrid, dict]' = weakref.WeakKeyDictionary()
-_searches_lock = threading.Lock()
+_last_search = threading.local()  # .search: the GridSearch of this thread's last grid
 
 
 @dataclass(frozen=True)
@@ -89,12 +87,17 @@ class RouteResult:
 
 
 def search_for(grid: ObstacleGrid) -> GridSearch:
-    """The `GridSearch` of this grid for the calling thread (created once, then reused)."""
-    with _searches_lock:
-        per_thread = _searches.setdefault(grid, {})
-        search = per_thread.get(threading.get_ident())
-        if search is None:
-            search = per_thread[threading.get_ident()] = GridSearch(grid)
+    """The `GridSearch` of this grid for the calling thread.
+
+    Each thread keeps the search of the last grid it asked for, reused while it asks for that
+    grid again (one mission's ordering and legs, `plan_path` on the latest grid), and replaced
+    by the next grid's, so a thread holds at most one search and its workspaces (~0.4 MB on a
+    512 px tile at 5 px cells). A cache keyed weakly on the grid cannot be used: the search
+    references its grid, so no entry would ever go (every mission's grid and workspaces stay).
+    """
+    search = getattr(_last_search, 'search', None)
+    if search is None or search.grid is not grid:
+        search = _last_search.search = GridSearch(grid)
     return search
 
 
