@@ -98,8 +98,22 @@ def test_a_silent_stage_times_out_with_its_name_and_heartbeats_meanwhile(mission
     assert response.result.error.code == ErrorCode.TIMEOUT
     assert response.result.failed_stage == 'perception'
     assert 1.5 < time.monotonic() - started < 10.0
+    assert 'stage_timeout_s' in response.result.error.message
     beats = [f for f in feedback if f.heartbeat]
     assert beats and {f.stage for f in beats} == {'perception'}
+
+
+@pytest.mark.params('mission_timeout_s:=1.0')
+def test_the_whole_mission_deadline_cuts_a_stage_short_and_says_so(mission_node):
+    node, client, _process, _log = mission_node
+    handle = _send(node, client)
+    started = time.monotonic()
+    future = handle.get_result_async()
+    rclpy.spin_until_future_complete(node, future, timeout_sec=15.0)
+    result = future.result().result
+    assert result.error.code == ErrorCode.TIMEOUT and result.failed_stage == 'perception'
+    assert 'mission_timeout_s' in result.error.message
+    assert time.monotonic() - started < 1.9  # before the 2 s stage timeout
 
 
 def test_a_client_learns_within_seconds_that_the_server_died(mission_node, monkeypatch):

@@ -53,4 +53,5 @@
 /**/mission:
   ros__parameters:
     stage_timeout_s: 180.0
+    mission_timeout_s: 900.0
     upload_timeout_s: 60.0

@@ -169,6 +169,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
+    # The graph and its clients talk over DDS on this host only, unless the user chose a range
+    # (SUBNET, with ROS_STATIC_PEERS for hosts discovery cannot reach): nodes started here
+    # inherit it.
+    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     args = build_parser().parse_args(argv)
     logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO,
                         format='[%(name)s] %(message)s')

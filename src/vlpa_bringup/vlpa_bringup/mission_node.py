@@ -54,6 +54,9 @@ class MissionNode(Node):
         super().__init__('mission')
         self.declare_parameter('stage_timeout_s', 180.0, ParameterDescriptor(
             description='Longest wait for one stage of the pipeline before TIMEOUT, seconds'))
+        self.declare_parameter('mission_timeout_s', 900.0, ParameterDescriptor(
+            description='Longest a whole goal may take from its start (queueing excluded), '
+                        'seconds: the stage running then answers TIMEOUT'))
         self.declare_parameter('upload_timeout_s', 60.0, ParameterDescriptor(
             description='Time limit of the transfer to the vehicle, seconds: the bridge cancels '
                         'it then and the goal fails with TIMEOUT'))
@@ -252,19 +255,24 @@ class MissionNode(Node):
             return self._finish(run, result, 'mission', error(exc.code, exc.message))
         self._request_pub.publish(self._request(run.mission_id, goal, output_dir))
         self.get_logger().info(f'mission {run.mission_id}: planning "{goal.instruction[:60]}"')
-        timeout = self.get_parameter('stage_timeout_s').value
+        stage_timeout = self.get_parameter('stage_timeout_s').value
+        mission_timeout = self.get_parameter('mission_timeout_s').value
         answers = {}
         stage_start = run.started
         for key, name, progress in STAGES:
             run.stage = name
+            left = run.started + mission_timeout - time.monotonic()
+            timeout = min(stage_timeout, left)
             answer = self._wait(run, key, timeout)
             if answer == 'canceled':
                 why = 'the mission node is shutting down' if self._stopping else 'canceled'
                 return self._finish(run, result, name, error(
                     ErrorCode.CANCELED, f'{why} during {name}'))
             if answer is None:
-                return self._finish(run, result, name, error(
-                    ErrorCode.TIMEOUT, f'no {name} answer within {timeout:.0f} s'))
+                why = f'no {name} answer within {stage_timeout:g} s (stage_timeout_s)' \
+                    if timeout == stage_timeout else \
+                    f'the mission took longer than {mission_timeout:g} s (mission_timeout_s)'
+                return self._finish(run, result, name, error(ErrorCode.TIMEOUT, why))
             answers[key] = answer
             now = time.monotonic()
             times[name] = now - stage_start
