@@ -25,6 +25,7 @@ from nav_msgs.msg import OccupancyGrid, Path as PathMsg  # noqa: E402
 from nav_msgs.srv import GetPlan  # noqa: E402
 from scipy.ndimage import binary_erosion  # noqa: E402
 from sensor_msgs.msg import NavSatFix  # noqa: E402
+from visualization_msgs.msg import Marker, MarkerArray  # noqa: E402
 from vlpa_interfaces.msg import (ErrorCode, MissionOptions, PointedObject, Route,  # noqa: E402
                                  Scene)
 from vlpa_interfaces.srv import OrderWaypoints  # noqa: E402
@@ -209,6 +210,35 @@ def test_scene_in_latched_route_path_and_grid_out_for_late_joiners(nodes):
     assert refined.length_m > ordered.length_m
     paths.close()
     grids.close()
+
+
+def test_rviz_markers_show_the_numbered_targets_obstacles_and_fence(nodes):
+    node, scene_pub, _procs, _logs = nodes
+    scene_pub.publish(_scene('marked', TARGETS, [BLOCK]))
+    refined = _route(node, 'route/refined', 'marked')
+    inbox = _Inbox(node, MarkerArray, 'markers')
+    try:
+        markers = inbox.wait_for(lambda m: len(m.markers) > 1, 'markers').markers
+    finally:
+        inbox.close()
+    assert markers[0].action == Marker.DELETEALL
+    by_ns = {}
+    for marker in markers[1:]:
+        assert marker.header.frame_id == 'map'
+        by_ns.setdefault(marker.ns, []).append(marker)
+    assert len({(m.ns, m.id) for m in markers[1:]}) == len(markers) - 1, 'ids must be unique'
+    spheres = [m for m in by_ns['targets'] if m.type == Marker.SPHERE]
+    labels = [m.text for m in by_ns['targets'] if m.type == Marker.TEXT_VIEW_FACING]
+    assert labels == [str(k) for k in range(1, len(TARGETS) + 1)]
+    for k, sphere in enumerate(spheres):  # the k-th visited target, where the route flies it
+        expected = _enu(TARGETS[refined.order[k]])
+        assert (sphere.pose.position.x, sphere.pose.position.y) == pytest.approx(expected,
+                                                                                 abs=1e-3)
+    (outline,) = by_ns['obstacles']
+    assert [c for p in outline.points for c in (p.x, p.y)] == pytest.approx(
+        [c for p in BLOCK + BLOCK[:1] for c in _enu(p)], abs=1e-3)
+    assert len(by_ns['fence']) == 1 and len(by_ns['fence'][0].points) == 5
+    assert 'orbits' not in by_ns  # the scene flies over its targets
 
 
 def test_failures_arrive_as_routes_and_the_nodes_keep_serving(nodes):

@@ -35,7 +35,8 @@ class NodeSpec:
 NODES = (
     NodeSpec('pointing', 'vlpa_perception.pointing_node', publishes=('scene',)),
     NodeSpec('tsp', 'vlpa_planning.tsp_node', publishes=('route/ordered',)),
-    NodeSpec('astar', 'vlpa_planning.astar_node', publishes=('route/refined', 'path', 'grid')),
+    NodeSpec('astar', 'vlpa_planning.astar_node',
+             publishes=('route/refined', 'path', 'grid', 'markers')),
     NodeSpec('bridge', 'vlpa_bridge.bridge_node',
              publishes=('mission/status', 'mission/progress', 'vehicle/fix')),
     NodeSpec('mission', 'vlpa_bringup.mission_node',

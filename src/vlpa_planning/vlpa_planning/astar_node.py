@@ -1,5 +1,5 @@
-"""The A* node: `route/ordered` -> `route/refined`, `path` and `grid` (all latched), and
-`plan_path` (nav_msgs/srv/GetPlan) for one leg on the latest mission's grid.
+"""The A* node: `route/ordered` -> `route/refined`, `path`, `grid` and `markers` (RViz; all
+latched), and `plan_path` (nav_msgs/srv/GetPlan) for one leg on the latest mission's grid.
 
 Every leg of the ordered route is replaced by an 8-connected A* path, shortened by line of sight,
 on the obstacle grid (vlpa_planning.planner). A leg that cannot be planned fails the route with
@@ -12,11 +12,13 @@ from rclpy.node import Node
 from rcl_interfaces.msg import ParameterDescriptor
 from nav_msgs.msg import OccupancyGrid, Path
 from nav_msgs.srv import GetPlan
+from visualization_msgs.msg import MarkerArray
 from vlpa_interfaces.msg import ErrorCode, Route
 
 from vlpa_planning.conversions import (MAP_FRAME, error, fill_route_geometry, georef_from_msg,
                                        path_from_pixels, path_to_pixels, route_from)
 from vlpa_planning.errors import PlanningError
+from vlpa_planning.markers import route_markers
 from vlpa_planning.planner import orbit_conflicts, plan_leg, refine_route, warm_up
 from vlpa_planning.ros_common import (LATCHED, PipelineSubscription, declare_grid_parameters,
                                       grid_of, spin, stage_error)
@@ -65,6 +67,7 @@ class AstarNode(Node):
         self._route_pub = self.create_publisher(Route, 'route/refined', LATCHED)
         self._path_pub = self.create_publisher(Path, 'path', LATCHED)
         self._grid_pub = self.create_publisher(OccupancyGrid, 'grid', LATCHED)
+        self._markers_pub = self.create_publisher(MarkerArray, 'markers', LATCHED)
         self._input = PipelineSubscription(self, Route, 'route/ordered', self._on_ordered)
         self.create_service(GetPlan, 'plan_path', self._on_plan_path)
 
@@ -108,6 +111,9 @@ class AstarNode(Node):
         self._latest = (route, grid, georef)
         self._path_pub.publish(route.path)
         self._grid_pub.publish(occupancy_msg(grid, home_px, route.header.stamp))
+        self._markers_pub.publish(route_markers(route, georef,
+                                                self.get_parameter('obstacle_radius_px').value,
+                                                route.header.stamp))
         self.get_logger().info(
             f'mission {route.mission_id}: refined {len(route.leg_lengths_m)} legs, '
             f'{route.length_m:.0f} m, {route.planning_time_s * 1e3:.1f} ms')
