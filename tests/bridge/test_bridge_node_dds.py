@@ -465,3 +465,30 @@ def test_ardupilot_auto_upload_and_home_at_seq_zero(ros, tmp_path):
         assert progress[-1].current_seq == status.item_count
     finally:
         bridge.close()
+
+
+def amsl_route(mission_id: str, altitude_m: float, home_alt: float) -> Route:
+    route = make_route(mission_id, altitude_m)
+    route.options.altitude_frame = MissionOptions.ALTITUDE_AMSL
+    route.home.altitude = home_alt
+    return route
+
+
+def test_amsl_routes_need_a_home_altitude_and_stay_above_home(px4):
+    # the bridge's home_alt_amsl_m is unset here: only the route's home altitude counts
+    px4.route_pub.publish(amsl_route('amsl_no_home', 80.0, math.nan))
+    unknown = px4.status('amsl_no_home', MissionStatus.STATE_FAILED)
+    assert unknown.error.code == ErrorCode.INVALID_INPUT
+    assert 'home_alt_amsl_m' in unknown.error.message, unknown.error.message
+
+    px4.route_pub.publish(amsl_route('amsl_underground', 80.0, 259.0))
+    under = px4.status('amsl_underground', MissionStatus.STATE_FAILED)
+    assert under.error.code == ErrorCode.LIMIT_VIOLATION
+    assert '179.0 m below home' in under.error.message, under.error.message
+
+    px4.route_pub.publish(amsl_route('amsl_ok', 319.0, 259.0))
+    mission = read_waypoints(px4.status('amsl_ok', MissionStatus.STATE_FILES_WRITTEN)
+                             .waypoints_file)
+    assert mission.home_alt_amsl == 259.0
+    assert {item.frame for item in mission.items if item.command != 20} == {0}
+    assert max(item.alt for item in mission.items) == 319.0

@@ -63,11 +63,37 @@ def test_open_mission_ends_at_last_point():
     assert commands(mission) == [MAV_CMD_NAV_TAKEOFF] + [MAV_CMD_NAV_WAYPOINT] * 3
 
 
-def test_amsl_frame_adds_home_altitude():
-    options = MissionOptions(altitude_frame='amsl', home_alt_amsl_m=259.0, altitude_m=90.0)
+def test_amsl_altitudes_are_flown_as_given_and_land_at_the_home_altitude():
+    options = MissionOptions(altitude_frame='amsl', home_alt_amsl_m=259.0, altitude_m=349.0)
     mission = build_mission(HOME, ROUTE, [1, 3], options)
     assert {item.frame for item in mission.items} == {0}
     assert mission.items[1].alt == 349.0 and mission.items[-1].alt == 259.0
+
+
+def test_amsl_altitudes_without_a_home_altitude_are_refused():
+    for options in (MissionOptions(altitude_frame='amsl', altitude_m=80.0),
+                    MissionOptions(altitude_frame='amsl', altitude_m=80.0,
+                                   home_alt_amsl_m=math.nan)):
+        with pytest.raises(BridgeError) as error:
+            build_mission(HOME, ROUTE, [1, 3], options)
+        assert error.value.code == BridgeCode.INVALID_INPUT
+        assert 'AMSL altitudes need the home altitude AMSL' in error.value.message
+        assert 'home_alt_amsl_m' in error.value.message
+
+
+def test_amsl_altitudes_below_home_are_refused():
+    # "Fly over the houses at 80 m AMSL" with home at 259 m AMSL: 179 m underground
+    options = MissionOptions(altitude_frame='amsl', altitude_m=80.0, home_alt_amsl_m=259.0)
+    with pytest.raises(BridgeError) as error:
+        build_mission(HOME, ROUTE, [1, 3], options)
+    assert error.value.code == BridgeCode.LIMIT_VIOLATION
+    assert '179.0 m below home' in error.value.message
+
+
+def test_relative_missions_need_no_home_altitude():
+    mission = build_mission(HOME, ROUTE, [1, 3], MissionOptions())
+    assert math.isnan(mission.home_alt_amsl)
+    assert mission.items[-1].alt == 0.0
 
 
 def test_route_not_starting_at_home_keeps_its_first_point():
@@ -87,12 +113,21 @@ def test_route_not_starting_at_home_keeps_its_first_point():
      'out of range'),
     ((math.nan, 0.0), ROUTE, [], MissionOptions(), BridgeCode.INVALID_INPUT, 'home'),
     (HOME, ROUTE, [], MissionOptions(altitude_m=150.0), BridgeCode.LIMIT_VIOLATION,
-     'above the limit of 120.0 m'),
+     'exceeds the limit of 120.0 m'),
     (HOME, ROUTE, [], MissionOptions(takeoff_altitude_m=121.0), BridgeCode.LIMIT_VIOLATION,
      'takeoff_altitude_m'),
-    (HOME, ROUTE, [], MissionOptions(altitude_m=-5.0), BridgeCode.INVALID_INPUT, 'positive'),
+    (HOME, ROUTE, [], MissionOptions(altitude_m=-40.0), BridgeCode.LIMIT_VIOLATION,
+     '40.0 m below home'),
+    (HOME, ROUTE, [], MissionOptions(altitude_m=5.0), BridgeCode.LIMIT_VIOLATION,
+     'under the minimum of 10.0 m'),
+    (HOME, ROUTE, [], MissionOptions(takeoff_altitude_m=-1.0), BridgeCode.LIMIT_VIOLATION,
+     'takeoff_altitude_m'),
     (HOME, ROUTE, [], MissionOptions(altitude_m=math.nan), BridgeCode.INVALID_INPUT,
-     'positive'),
+     'finite'),
+    (HOME, ROUTE, [], MissionOptions(min_altitude_m=0.0), BridgeCode.INVALID_INPUT,
+     '0 < min_altitude_m'),
+    (HOME, ROUTE, [], MissionOptions(min_altitude_m=130.0), BridgeCode.INVALID_INPUT,
+     'min_altitude_m <= max_altitude_m'),
     (HOME, ROUTE, [], MissionOptions(max_items=5), BridgeCode.LIMIT_VIOLATION,
      'exceed the limit of 5'),
     (HOME, ROUTE, [7], MissionOptions(), BridgeCode.INVALID_INPUT, 'outside the route'),
@@ -122,6 +157,38 @@ def test_validate_mission_checks_amsl_heights_against_home():
         validate_mission(high)
     assert error.value.code == BridgeCode.LIMIT_VIOLATION and '121.0 m' in error.value.message
     validate_mission(Mission(*HOME, 250.0, (MissionItem(16, 0, *HOME, 369.0),)))
+
+
+@pytest.mark.parametrize('home_alt, item, words', [
+    (259.0, MissionItem(16, 0, *HOME, 80.0), '179.0 m below home'),
+    (259.0, MissionItem(22, 0, *HOME, 265.0), 'under the minimum of 10.0 m'),
+    (math.nan, MissionItem(16, 3, *HOME, -40.0), '40.0 m below home'),
+    (math.nan, MissionItem(18, 3, *HOME, 0.0), 'under the minimum'),
+    (math.nan, MissionItem(16, 10, *HOME, -5.0), 'below home'),
+    (math.nan, MissionItem(16, 6, *HOME, 130.0), 'exceeds the limit'),
+    (259.0, MissionItem(21, 0, *HOME, 0.0), '259.0 m below home'),
+    (math.nan, MissionItem(21, 3, *HOME, -1.0), 'below home'),
+])
+def test_validate_mission_refuses_heights_outside_the_limits(home_alt, item, words):
+    with pytest.raises(BridgeError) as error:
+        validate_mission(Mission(*HOME, home_alt, (item,)))
+    assert error.value.code == BridgeCode.LIMIT_VIOLATION
+    assert words in error.value.message
+
+
+def test_validate_mission_needs_a_home_altitude_for_amsl_items():
+    with pytest.raises(BridgeError) as error:
+        validate_mission(Mission(*HOME, math.nan, (MissionItem(16, 0, *HOME, 300.0),)))
+    assert error.value.code == BridgeCode.INVALID_MISSION
+    assert 'AMSL altitudes need the home altitude AMSL' in error.value.message
+
+
+def test_validate_mission_allows_landing_at_home_and_items_without_a_height():
+    validate_mission(Mission(*HOME, 259.0, (MissionItem(22, 3, *HOME, 30.0),
+                                            MissionItem(21, 3, *HOME, 0.0),
+                                            MissionItem(21, 0, *HOME, 259.0),
+                                            MissionItem(20, 2, 0.0, 0.0, 0.0),
+                                            MissionItem(201, 3, *HOME, 0.0))))
 
 
 def test_geofence_from_bounds():

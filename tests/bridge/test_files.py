@@ -109,7 +109,7 @@ def test_plan_through_qgc_schema_and_mavwp(mission, tmp_path):
 
 
 def test_amsl_plan_marks_absolute_altitude(route, tmp_path):
-    options = MissionOptions(altitude_frame='amsl', home_alt_amsl_m=250.0, altitude_m=80.0)
+    options = MissionOptions(altitude_frame='amsl', home_alt_amsl_m=250.0, altitude_m=330.0)
     mission = build_mission(HOME, route, [], options)
     path = tmp_path / 'amsl.plan'
     write_plan(path, mission)

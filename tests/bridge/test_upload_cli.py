@@ -1,5 +1,6 @@
 """`vlpa upload` logic against the MAVSDK vehicle process."""
 
+import json
 import os
 import subprocess
 import sys
@@ -92,3 +93,46 @@ def test_upload_of_a_benchmark_human_plan_in_a_separate_process(vehicle):
     assert len(received) == len(lines)
     assert [i['x'] for i in received[1:]] == [round(float(line.split()[8]) * 1e7)
                                               for line in lines[1:]]
+
+
+def _write_waypoints_rows(path, home_alt, rows):
+    lines = ['QGC WPL 110', f'0\t1\t0\t16\t0\t0\t0\t0\t{HOME[0]}\t{HOME[1]}\t{home_alt}\t1']
+    lines += [f'{i}\t0\t{frame}\t{command}\t0\t0\t0\t0\t{HOME[0]}\t{HOME[1]}\t{alt}\t1'
+              for i, (frame, command, alt) in enumerate(rows, start=1)]
+    path.write_text('\n'.join(lines) + '\n')
+
+
+@pytest.mark.parametrize('home_alt, rows, words', [
+    (259.0, [(0, 22, 300.0), (0, 16, 80.0), (0, 21, 0.0)], '179.0 m below home'),
+    (259.0, [(3, 22, 30.0), (3, 16, -40.0)], '40.0 m below home'),
+    (259.0, [(3, 22, 30.0), (0, 21, 0.0)], '259.0 m below home'),
+])
+def test_underground_file_missions_are_refused_before_connecting(tmp_path, capsys, home_alt,
+                                                                 rows, words):
+    path = tmp_path / 'low.waypoints'
+    _write_waypoints_rows(path, home_alt, rows)
+    assert upload_main([str(path), '--connection', 'udpout:127.0.0.1:9']) == 1
+    err = capsys.readouterr().err
+    assert 'LIMIT_VIOLATION' in err and words in err
+
+
+def test_amsl_plan_without_a_home_altitude_is_refused(tmp_path, capsys):
+    mission = build_mission(HOME, [HOME, (HOME[0] - 0.001, HOME[1])], [1],
+                            MissionOptions(altitude_frame='amsl', altitude_m=340.0,
+                                           home_alt_amsl_m=259.0))
+    path = tmp_path / 'amsl.plan'
+    write_plan(path, mission)
+    data = json.loads(path.read_text())
+    data['mission']['plannedHomePosition'][2] = None
+    path.write_text(json.dumps(data))
+    assert upload_main([str(path), '--connection', 'udpout:127.0.0.1:9']) == 1
+    err = capsys.readouterr().err
+    assert 'INVALID_MISSION' in err and 'AMSL altitudes need the home altitude AMSL' in err
+
+
+def test_the_minimum_altitude_is_an_option(tmp_path, capsys):
+    path = tmp_path / 'low.waypoints'
+    _write_waypoints_rows(path, 259.0, [(3, 22, 30.0), (3, 16, 30.0), (3, 21, 0.0)])
+    assert upload_main([str(path), '--connection', 'udpout:127.0.0.1:9',
+                        '--min-altitude', '40']) == 1
+    assert 'under the minimum of 40.0 m' in capsys.readouterr().err

@@ -5,6 +5,7 @@ It starts ``python -m vlpa_perception.pointing_node`` (classical backend) in a u
 lat/lon from a geo-reference), the error codes of bad images and labels with the node still
 serving afterwards, parse_instruction, and mission_request -> latched scene.
 """
+import math
 import os
 from pathlib import Path
 import signal
@@ -275,6 +276,7 @@ def test_mission_request_defaults_home_and_overrides_options(node_under_test, ti
               SIZE, SIZE)
     assert (scene.home.latitude, scene.home.longitude) == pytest.approx(
         geo.pixel_to_latlon(0.1 * SIZE, 0.1 * SIZE))
+    assert math.isnan(scene.home.altitude), 'a home altitude of 0 m AMSL would count as known'
     assert scene.options.altitude_m == 77.0 and scene.options.return_home
     assert not scene.obstacles
 

@@ -45,7 +45,11 @@ _PARAMS = (
      'none; each mission gets <output_root>/<mission_id>'),
     ('auto_upload', False, 'Upload every refined route to the vehicle as it arrives'),
     ('firmware', 'ardupilot', 'ardupilot (home is seq 0) or px4 (items from seq 0)'),
-    ('home_alt_amsl_m', 0.0, 'Home altitude above mean sea level, m (for AMSL missions)'),
+    ('home_alt_amsl_m', math.nan, 'Home altitude above mean sea level, m, used by AMSL '
+     "missions whose route's home has no altitude; NaN (default): unknown, AMSL missions "
+     'without a home altitude are refused'),
+    ('min_altitude_m', 10.0, 'Lowest flight altitude allowed above home, m (landings excepted); '
+     'lower is an error'),
     ('max_altitude_m', 120.0, 'Highest altitude allowed above home, m; higher is an error'),
     ('max_items', 700, 'Most mission items allowed; more is an error'),
     ('link_timeout_s', 3.0, 'No heartbeat for this long means the link is lost, s'),
@@ -61,8 +65,11 @@ _PARAMS = (
 
 
 def same_mission(a, b) -> bool:
-    """True when `a` and `b` put the same items on the wire (NaN params compare equal)."""
-    return (a.home_lat, a.home_lon, a.home_alt_amsl) == (b.home_lat, b.home_lon, b.home_alt_amsl) \
+    """True when `a` and `b` have the same home and put the same items on the wire (NaN params
+    and unknown home altitudes compare equal)."""
+    same_alt = a.home_alt_amsl == b.home_alt_amsl or \
+        (math.isnan(a.home_alt_amsl) and math.isnan(b.home_alt_amsl))
+    return (a.home_lat, a.home_lon) == (b.home_lat, b.home_lon) and same_alt \
         and compare_wire(to_wire(a, 'px4'), to_wire(b, 'px4'), 'px4') is None
 
 
@@ -149,22 +156,22 @@ class BridgeNode(Node):
     # ---- route -> mission -> files --------------------------------------------------------
 
     def _build(self, route: Route):
-        """The mission of a route. MissionOptions altitudes are in their own frame; the builder
-        wants heights above home, so AMSL ones are taken relative to `home_alt_amsl_m`."""
+        """The mission of a route, its altitudes in the options' frame. The home altitude AMSL
+        is the route home's when finite, else the `home_alt_amsl_m` parameter (NaN: unknown)."""
         home = (route.home.latitude, route.home.longitude)
         options = route.options
-        amsl = options.altitude_frame == MissionOptions.ALTITUDE_AMSL
-        home_alt = self.get_parameter('home_alt_amsl_m').value
-        base = home_alt if amsl else 0.0
+        home_alt = route.home.altitude if math.isfinite(route.home.altitude) else \
+            self.get_parameter('home_alt_amsl_m').value
         build_options = BuildOptions(
-            altitude_m=options.altitude_m - base,
-            altitude_frame='amsl' if amsl else 'relative',
+            altitude_m=options.altitude_m,
+            altitude_frame='amsl' if options.altitude_frame == MissionOptions.ALTITUDE_AMSL
+            else 'relative',
             home_alt_amsl_m=home_alt,
-            takeoff_altitude_m=(options.takeoff_altitude_m - base
-                                if options.takeoff_altitude_m else None),
+            takeoff_altitude_m=options.takeoff_altitude_m or None,
             fly_around=options.fly_around, orbit_radius_m=options.orbit_radius_m,
             orbit_turns=options.orbit_turns or 1.0, return_home=options.return_home,
             land=options.land, firmware=self.get_parameter('firmware').value,
+            min_altitude_m=self.get_parameter('min_altitude_m').value,
             max_altitude_m=self.get_parameter('max_altitude_m').value,
             max_items=self.get_parameter('max_items').value)
         try:
@@ -239,6 +246,7 @@ class BridgeNode(Node):
             return result
         self._publish(status, MissionStatus.STATE_UPLOADING, error())
         outcome = self._link.upload(mission,
+                                    min_altitude_m=self.get_parameter('min_altitude_m').value,
                                     max_altitude_m=self.get_parameter('max_altitude_m').value,
                                     max_items=self.get_parameter('max_items').value,
                                     timeout_s=timeout_s)

@@ -11,13 +11,24 @@ from typing import Sequence
 
 from .errors import BridgeCode, BridgeError
 from .mission import (
+    MAV_CMD_NAV_CONTINUE_AND_CHANGE_ALT,
     MAV_CMD_NAV_LAND,
+    MAV_CMD_NAV_LOITER_TIME,
+    MAV_CMD_NAV_LOITER_TO_ALT,
     MAV_CMD_NAV_LOITER_TURNS,
+    MAV_CMD_NAV_LOITER_UNLIM,
     MAV_CMD_NAV_RETURN_TO_LAUNCH,
+    MAV_CMD_NAV_SPLINE_WAYPOINT,
     MAV_CMD_NAV_TAKEOFF,
+    MAV_CMD_NAV_VTOL_LAND,
+    MAV_CMD_NAV_VTOL_TAKEOFF,
     MAV_CMD_NAV_WAYPOINT,
     MAV_FRAME_GLOBAL,
+    MAV_FRAME_GLOBAL_INT,
     MAV_FRAME_GLOBAL_RELATIVE_ALT,
+    MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+    MAV_FRAME_GLOBAL_TERRAIN_ALT,
+    MAV_FRAME_GLOBAL_TERRAIN_ALT_INT,
     MAV_FRAME_MISSION,
     Geofence,
     Mission,
@@ -26,7 +37,18 @@ from .mission import (
 
 ALTITUDE_FRAMES = {'relative': MAV_FRAME_GLOBAL_RELATIVE_ALT, 'amsl': MAV_FRAME_GLOBAL}
 FIRMWARES = ('ardupilot', 'px4')
-_POSITION_FRAMES = (MAV_FRAME_GLOBAL, MAV_FRAME_GLOBAL_RELATIVE_ALT)
+_AMSL_FRAMES = (MAV_FRAME_GLOBAL, MAV_FRAME_GLOBAL_INT)
+# Heights above home, or above the terrain below the item: both must clear the ground.
+_ABOVE_GROUND_FRAMES = (MAV_FRAME_GLOBAL_RELATIVE_ALT, MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+                        MAV_FRAME_GLOBAL_TERRAIN_ALT, MAV_FRAME_GLOBAL_TERRAIN_ALT_INT)
+_POSITION_FRAMES = _AMSL_FRAMES + _ABOVE_GROUND_FRAMES
+# Items whose altitude is one the vehicle flies at (min..max above home) or lands at (0..max);
+# any other item in a position frame (a region of interest, ...) is only bounded from above.
+_FLIGHT_COMMANDS = frozenset((
+    MAV_CMD_NAV_WAYPOINT, MAV_CMD_NAV_LOITER_UNLIM, MAV_CMD_NAV_LOITER_TURNS,
+    MAV_CMD_NAV_LOITER_TIME, MAV_CMD_NAV_TAKEOFF, MAV_CMD_NAV_CONTINUE_AND_CHANGE_ALT,
+    MAV_CMD_NAV_LOITER_TO_ALT, MAV_CMD_NAV_SPLINE_WAYPOINT, MAV_CMD_NAV_VTOL_TAKEOFF))
+_LANDING_COMMANDS = frozenset((MAV_CMD_NAV_LAND, MAV_CMD_NAV_VTOL_LAND))
 _KEEP_YAW = math.nan  # PX4 reads yaw 0 as "face north"; NaN keeps the current heading
 
 
@@ -34,16 +56,17 @@ _KEEP_YAW = math.nan  # PX4 reads yaw 0 as "face north"; NaN keeps the current h
 class MissionOptions:
     """How a route becomes a mission.
 
-    altitude_m is the flight height above home; altitude_frame only says how items encode it:
-    'relative' (MAV_FRAME_GLOBAL_RELATIVE_ALT, alt = altitude_m) or 'amsl' (MAV_FRAME_GLOBAL,
-    alt = home_alt_amsl_m + altitude_m). max_altitude_m bounds every height above home.
+    altitude_m and takeoff_altitude_m (None: altitude_m) are in altitude_frame, and the items
+    carry them as given: 'relative' (MAV_FRAME_GLOBAL_RELATIVE_ALT, metres above home) or 'amsl'
+    (MAV_FRAME_GLOBAL, metres above mean sea level). home_alt_amsl_m is NaN when unknown; AMSL
+    altitudes need it. Every height above home must lie in [min_altitude_m, max_altitude_m].
     End of the mission: return_home and land -> NAV_LAND at home; return_home only -> RTL;
     land only -> NAV_LAND at the last route point; neither -> the mission ends at the last point.
     """
 
     altitude_m: float = 100.0
     altitude_frame: str = 'relative'
-    home_alt_amsl_m: float = 0.0
+    home_alt_amsl_m: float = math.nan
     takeoff_altitude_m: float | None = None
     fly_around: bool = False
     orbit_radius_m: float = 20.0
@@ -51,6 +74,7 @@ class MissionOptions:
     return_home: bool = True
     land: bool = True
     firmware: str = 'ardupilot'
+    min_altitude_m: float = 10.0
     max_altitude_m: float = 120.0
     max_items: int = 700
 
@@ -67,23 +91,56 @@ def check_latlon(lat: float, lon: float, what: str) -> None:
         raise _invalid(f'{what}: coordinates out of range, got ({lat}, {lon})')
 
 
+def height_above_home(altitude: float, frame: int, home_alt_amsl_m: float,
+                      what: str) -> float:
+    """The height above home of `altitude` in MAVLink `frame`: the one place that converts
+    altitude frames. AMSL needs a finite home altitude; raises INVALID_INPUT without one."""
+    if frame not in _AMSL_FRAMES:
+        return altitude
+    if not math.isfinite(home_alt_amsl_m):
+        raise _invalid(f'{what}: AMSL altitudes need the home altitude AMSL, which is unknown: '
+                       "set the bridge parameter home_alt_amsl_m, give the route's home an "
+                       'altitude, or give altitudes relative to home')
+    return altitude - home_alt_amsl_m
+
+
+def _check_limits(min_altitude_m: float, max_altitude_m: float) -> None:
+    if not (math.isfinite(min_altitude_m) and math.isfinite(max_altitude_m)
+            and 0.0 < min_altitude_m <= max_altitude_m):
+        raise _invalid('altitude limits must satisfy 0 < min_altitude_m <= max_altitude_m, got '
+                       f'{min_altitude_m} and {max_altitude_m}')
+
+
+def _check_height(height: float, what: str, min_altitude_m: float, max_altitude_m: float,
+                  lowest: float | None = None) -> None:
+    """LIMIT_VIOLATION unless `height` above home lies in [lowest (default min), max]."""
+    lowest = min_altitude_m if lowest is None else lowest
+    if height < lowest:
+        below = f'{-height:.1f} m below home' if height < 0 else f'{height:.1f} m above home'
+        raise BridgeError(BridgeCode.LIMIT_VIOLATION,
+                          f'{what}: {below} is under the minimum of {lowest} m above home')
+    if height > max_altitude_m:
+        raise BridgeError(BridgeCode.LIMIT_VIOLATION,
+                          f'{what}: {height:.1f} m above home exceeds the limit of '
+                          f'{max_altitude_m} m')
+
+
 def _check_options(options: MissionOptions) -> None:
     if options.altitude_frame not in ALTITUDE_FRAMES:
         raise _invalid(f'altitude_frame must be one of {sorted(ALTITUDE_FRAMES)}, '
                        f'got {options.altitude_frame!r}')
     if options.firmware not in FIRMWARES:
         raise _invalid(f'firmware must be one of {FIRMWARES}, got {options.firmware!r}')
-    if not math.isfinite(options.home_alt_amsl_m):
-        raise _invalid(f'home_alt_amsl_m must be finite, got {options.home_alt_amsl_m}')
+    _check_limits(options.min_altitude_m, options.max_altitude_m)
+    frame = ALTITUDE_FRAMES[options.altitude_frame]
     takeoff = options.altitude_m if options.takeoff_altitude_m is None else \
         options.takeoff_altitude_m
     for name, value in (('altitude_m', options.altitude_m), ('takeoff_altitude_m', takeoff)):
-        if not (math.isfinite(value) and value > 0.0):
-            raise _invalid(f'{name} must be a positive number of metres, got {value}')
-        if value > options.max_altitude_m:
-            raise BridgeError(BridgeCode.LIMIT_VIOLATION,
-                              f'{name} {value} m is above the limit of '
-                              f'{options.max_altitude_m} m relative to home')
+        if not math.isfinite(value):
+            raise _invalid(f'{name} must be a finite number of metres, got {value}')
+        height = height_above_home(value, frame, options.home_alt_amsl_m, name)
+        _check_height(height, f'{name} {value} m {options.altitude_frame}',
+                      options.min_altitude_m, options.max_altitude_m)
     if options.fly_around:
         for name, value in (('orbit_radius_m', options.orbit_radius_m),
                             ('orbit_turns', options.orbit_turns)):
@@ -123,10 +180,9 @@ def build_mission(home_latlon: tuple[float, float], route_latlon: Sequence[tuple
         targets.add(index)
 
     frame = ALTITUDE_FRAMES[options.altitude_frame]
-    base = options.home_alt_amsl_m if frame == MAV_FRAME_GLOBAL else 0.0
-    alt = base + options.altitude_m
-    takeoff_alt = base + (options.altitude_m if options.takeoff_altitude_m is None
-                          else options.takeoff_altitude_m)
+    alt = options.altitude_m
+    takeoff_alt = alt if options.takeoff_altitude_m is None else options.takeoff_altitude_m
+    ground = options.home_alt_amsl_m if frame == MAV_FRAME_GLOBAL else 0.0
     home = (float(home_latlon[0]), float(home_latlon[1]))
 
     items = [MissionItem(MAV_CMD_NAV_TAKEOFF, frame, home[0], home[1], takeoff_alt,
@@ -142,34 +198,37 @@ def build_mission(home_latlon: tuple[float, float], route_latlon: Sequence[tuple
                                      (0.0, 0.0, 0.0, _KEEP_YAW)))
     if options.land:
         land_at = home if options.return_home else route[-1]
-        items.append(MissionItem(MAV_CMD_NAV_LAND, frame, land_at[0], land_at[1], base,
+        items.append(MissionItem(MAV_CMD_NAV_LAND, frame, land_at[0], land_at[1], ground,
                                  (0.0, 0.0, 0.0, _KEEP_YAW)))
     elif options.return_home:
         items.append(MissionItem(MAV_CMD_NAV_RETURN_TO_LAUNCH, MAV_FRAME_MISSION, 0.0, 0.0, 0.0))
 
     mission = Mission(home[0], home[1], float(options.home_alt_amsl_m), tuple(items))
-    validate_mission(mission, max_altitude_m=options.max_altitude_m,
-                     max_items=options.max_items)
+    validate_mission(mission, min_altitude_m=options.min_altitude_m,
+                     max_altitude_m=options.max_altitude_m, max_items=options.max_items)
     return mission
 
 
-def validate_mission(mission: Mission, *, max_altitude_m: float = 120.0,
-                     max_items: int = 700) -> None:
+def validate_mission(mission: Mission, *, min_altitude_m: float = 10.0,
+                     max_altitude_m: float = 120.0, max_items: int = 700) -> None:
     """Raise BridgeError unless `mission` is flyable within the limits.
 
     INVALID_MISSION: no items, a non-finite or out-of-range home or item position, a non-finite
-    altitude. LIMIT_VIOLATION: more than `max_items` items, or a height above home (relative
-    items directly, AMSL items minus the home altitude) over `max_altitude_m`.
+    altitude, AMSL items with no home altitude (NaN). LIMIT_VIOLATION: more than `max_items`
+    items, a height above home (relative items directly, AMSL items minus the home altitude,
+    terrain-frame items above the terrain) over `max_altitude_m`, a flight item (waypoint,
+    loiter, take-off, ...) under `min_altitude_m`, a landing below the ground (height < 0).
     """
     def bad(message: str) -> BridgeError:
         return BridgeError(BridgeCode.INVALID_MISSION, message)
 
     try:
         check_latlon(mission.home_lat, mission.home_lon, 'home')
+        _check_limits(min_altitude_m, max_altitude_m)
     except BridgeError as exc:
         raise bad(exc.message) from exc
-    if not math.isfinite(mission.home_alt_amsl):
-        raise bad(f'home altitude must be finite, got {mission.home_alt_amsl}')
+    if math.isinf(mission.home_alt_amsl):
+        raise bad(f'home altitude must be finite or unknown (NaN), got {mission.home_alt_amsl}')
     if not mission.items:
         raise bad('the mission has no items')
     if len(mission.items) > max_items:
@@ -184,15 +243,18 @@ def validate_mission(mission: Mission, *, max_altitude_m: float = 120.0,
             continue
         try:
             check_latlon(item.lat, item.lon, f'item {seq}')
+            if not math.isfinite(item.alt):
+                raise _invalid(f'item {seq}: altitude must be finite, got {item.alt}')
+            height = height_above_home(item.alt, item.frame, mission.home_alt_amsl,
+                                       f'item {seq}')
         except BridgeError as exc:
             raise bad(exc.message) from exc
-        if not math.isfinite(item.alt):
-            raise bad(f'item {seq}: altitude must be finite, got {item.alt}')
-        height = item.alt - (mission.home_alt_amsl if item.frame == MAV_FRAME_GLOBAL else 0.0)
-        if height > max_altitude_m:
-            raise BridgeError(BridgeCode.LIMIT_VIOLATION,
-                              f'item {seq}: {height:.1f} m above home exceeds the limit of '
-                              f'{max_altitude_m} m')
+        what = f'item {seq} (command {item.command}, frame {item.frame})'
+        if item.command in _FLIGHT_COMMANDS:
+            _check_height(height, what, min_altitude_m, max_altitude_m)
+        else:
+            lowest = 0.0 if item.command in _LANDING_COMMANDS else -math.inf
+            _check_height(height, what, min_altitude_m, max_altitude_m, lowest)
 
 
 def geofence_from_bounds(nw_lat: float, nw_lon: float, se_lat: float, se_lon: float) -> Geofence:

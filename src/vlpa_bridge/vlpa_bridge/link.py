@@ -482,7 +482,8 @@ class MavlinkLink:
 
     # ---- mission protocol -------------------------------------------------------------------
 
-    def upload(self, mission: Mission, *, max_altitude_m: float = 120.0, max_items: int = 700,
+    def upload(self, mission: Mission, *, min_altitude_m: float = 10.0,
+               max_altitude_m: float = 120.0, max_items: int = 700,
                on_item_sent: Callable[[int, int], None] | None = None,
                timeout_s: float = 0.0) -> UploadResult:
         """Upload `mission`, then read it back; SUCCESS only when both agree.
@@ -496,7 +497,8 @@ class MavlinkLink:
         """
         started = time.monotonic()
         try:
-            validate_mission(mission, max_altitude_m=max_altitude_m, max_items=max_items)
+            validate_mission(mission, min_altitude_m=min_altitude_m,
+                             max_altitude_m=max_altitude_m, max_items=max_items)
         except BridgeError as exc:
             return UploadResult(exc.code, exc.message)
         wire = to_wire(mission, self.config.convention)

@@ -11,12 +11,23 @@ from dataclasses import dataclass
 MAV_FRAME_GLOBAL = 0
 MAV_FRAME_MISSION = 2
 MAV_FRAME_GLOBAL_RELATIVE_ALT = 3
+MAV_FRAME_GLOBAL_INT = 5
+MAV_FRAME_GLOBAL_RELATIVE_ALT_INT = 6
+MAV_FRAME_GLOBAL_TERRAIN_ALT = 10
+MAV_FRAME_GLOBAL_TERRAIN_ALT_INT = 11
 
 MAV_CMD_NAV_WAYPOINT = 16
+MAV_CMD_NAV_LOITER_UNLIM = 17
 MAV_CMD_NAV_LOITER_TURNS = 18
+MAV_CMD_NAV_LOITER_TIME = 19
 MAV_CMD_NAV_RETURN_TO_LAUNCH = 20
 MAV_CMD_NAV_LAND = 21
 MAV_CMD_NAV_TAKEOFF = 22
+MAV_CMD_NAV_CONTINUE_AND_CHANGE_ALT = 30
+MAV_CMD_NAV_LOITER_TO_ALT = 31
+MAV_CMD_NAV_SPLINE_WAYPOINT = 82
+MAV_CMD_NAV_VTOL_TAKEOFF = 84
+MAV_CMD_NAV_VTOL_LAND = 85
 
 
 @dataclass(frozen=True)
@@ -34,7 +45,8 @@ class MissionItem:
 
 @dataclass(frozen=True)
 class Mission:
-    """Home (AMSL altitude) and the flight items; home is NOT among the items."""
+    """Home (altitude AMSL, NaN when unknown) and the flight items; home is NOT among the
+    items."""
 
     home_lat: float
     home_lon: float

@@ -18,6 +18,7 @@ from .errors import BridgeCode, BridgeError
 from .mission import (
     MAV_FRAME_GLOBAL,
     MAV_FRAME_GLOBAL_RELATIVE_ALT,
+    MAV_FRAME_GLOBAL_TERRAIN_ALT,
     MAV_FRAME_MISSION,
     MAV_CMD_NAV_WAYPOINT,
     Geofence,
@@ -26,7 +27,6 @@ from .mission import (
 )
 
 WPL_HEADER = 'QGC WPL 110'
-MAV_FRAME_GLOBAL_TERRAIN_ALT = 10
 
 FIRMWARE_TYPES = {'ardupilot': 3, 'px4': 12}  # MAV_AUTOPILOT_ARDUPILOTMEGA, MAV_AUTOPILOT_PX4
 MAV_TYPE_QUADROTOR = 2
@@ -202,7 +202,8 @@ def plan_dict(mission: Mission, geofence: Geofence | None = None, *,
             'globalPlanAltitudeMode': global_mode,
             'hoverSpeed': hover_speed_m_s,
             'items': [_plan_item(i, item) for i, item in enumerate(mission.items, start=1)],
-            'plannedHomePosition': [mission.home_lat, mission.home_lon, mission.home_alt_amsl],
+            'plannedHomePosition': [mission.home_lat, mission.home_lon,
+                                    _json_number(mission.home_alt_amsl)],
             'vehicleType': MAV_TYPE_QUADROTOR,
             'version': 2,
         },

@@ -1,5 +1,8 @@
 """`vlpa upload FILE.plan|FILE.waypoints --connection URL`: upload a mission file and verify it.
 
+The file's heights are checked before connecting: AMSL items against the file's home altitude
+(.plan plannedHomePosition, .waypoints row 0; refused when it has none), every flight item within
+--min-altitude..--max-altitude above home, landings not below home.
 Exit status 0 when the vehicle ACKed the mission and its readback equals the file; 1 on any
 failure, with `upload failed: <BridgeCode name>: <message>` on stderr; 2 for usage errors.
 """
@@ -28,6 +31,10 @@ def _parser() -> argparse.ArgumentParser:
                         help='seconds to wait for the vehicle heartbeat (default 10)')
     parser.add_argument('--convention', choices=CONVENTIONS, default='ardupilot',
                         help='ardupilot: home is seq 0; px4: items from seq 0')
+    parser.add_argument('--min-altitude', type=float, default=10.0,
+                        help='refuse flight items (waypoints, loiters, take-off) lower than '
+                             'this above home, metres (default 10); landings must be at or '
+                             'above home')
     parser.add_argument('--max-altitude', type=float, default=120.0,
                         help='refuse items higher than this above home, metres (default 120)')
     parser.add_argument('--max-items', type=int, default=700)
@@ -47,7 +54,8 @@ def upload_main(argv: list[str] | None = None) -> int:
         return _fail(BridgeCode.INVALID_INPUT, '--timeout must be positive')
     try:
         mission = read_mission_file(args.file)
-        validate_mission(mission, max_altitude_m=args.max_altitude, max_items=args.max_items)
+        validate_mission(mission, min_altitude_m=args.min_altitude,
+                         max_altitude_m=args.max_altitude, max_items=args.max_items)
         link = MavlinkLink(LinkConfig(args.connection, convention=args.convention,
                                       signing_key_file=args.signing_key_file))
     except BridgeError as exc:
@@ -56,8 +64,8 @@ def upload_main(argv: list[str] | None = None) -> int:
         if not link.wait_connected(args.timeout):
             return _fail(BridgeCode.NOT_READY,
                          f'no vehicle heartbeat on {args.connection} within {args.timeout} s')
-        result = link.upload(mission, max_altitude_m=args.max_altitude,
-                             max_items=args.max_items)
+        result = link.upload(mission, min_altitude_m=args.min_altitude,
+                             max_altitude_m=args.max_altitude, max_items=args.max_items)
     if not result.ok:
         return _fail(result.code, result.message)
     print(f'uploaded {args.file}: {result.message} ({result.duration_s:.2f} s)')

@@ -44,8 +44,10 @@ def to_wire(mission: Mission, convention: str = 'ardupilot') -> list[WireItem]:
                           f'convention must be one of {CONVENTIONS}, got {convention!r}')
     items: list[MissionItem] = list(mission.items)
     if convention == 'ardupilot':
+        # The vehicle replaces seq 0 with its own home, so an unknown home altitude goes as 0.
+        home_alt = mission.home_alt_amsl if math.isfinite(mission.home_alt_amsl) else 0.0
         items.insert(0, MissionItem(MAV_CMD_NAV_WAYPOINT, MAV_FRAME_GLOBAL, mission.home_lat,
-                                    mission.home_lon, mission.home_alt_amsl))
+                                    mission.home_lon, home_alt))
     return [WireItem(seq, int(item.frame), int(item.command), 1 if item.autocontinue else 0,
                      *(float(p) for p in item.params), _to_int7(item.lat), _to_int7(item.lon),
                      float(item.alt))

@@ -39,6 +39,8 @@
     output_root: ~/.ros/vlpa/missions
     auto_upload: false
     firmware: ardupilot
+    # home_alt_amsl_m: unset (NaN): AMSL missions need it (or a route home altitude)
+    min_altitude_m: 10.0
     max_altitude_m: 120.0
     max_items: 700
     link_timeout_s: 3.0

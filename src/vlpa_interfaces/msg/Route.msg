@@ -4,7 +4,7 @@
 std_msgs/Header header       # frame_id "map"
 string mission_id
 GeoReference georef
-sensor_msgs/NavSatFix home
+sensor_msgs/NavSatFix home   # altitude AMSL, NaN when unknown (as the scene's)
 PointedObject[] targets      # the scene's targets, in the scene's order (positions may have been
                              # moved out of obstacles: see warnings)
 PointedObject[] obstacles    # the scene's obstacles, so later stages can rebuild the grid

@@ -4,7 +4,8 @@ std_msgs/Header header       # stamp of creation; frame_id "map"
 string mission_id
 string instruction
 GeoReference georef
-sensor_msgs/NavSatFix home   # take-off point; altitude is AMSL when known, else 0
+sensor_msgs/NavSatFix home   # take-off point; altitude AMSL, NaN when unknown (AMSL
+                             # missions need it, see the bridge's home_alt_amsl_m)
 PointedObject[] targets      # objects to visit
 PointedObject[] obstacles    # objects to avoid (with regions where known)
 MissionOptions options

@@ -6,6 +6,7 @@ background; until they are ready their requests are answered with NOT_READY, and
 load with BACKEND_FAILURE. No request can take the node down: failures become error codes.
 """
 import dataclasses
+import math
 import threading
 
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
@@ -267,6 +268,7 @@ class PointingNode(Node):
         else:
             home_lat, home_lon = georef.pixel_to_latlon(*default_home_pixel(georef))
         scene.home.latitude, scene.home.longitude = home_lat, home_lon
+        scene.home.altitude = math.nan  # unknown: a request carries no home altitude
         scene.home.header = scene.header
 
 
