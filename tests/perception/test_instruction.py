@@ -169,3 +169,26 @@ def test_non_string_and_non_positive_altitude_are_invalid_input():
     with pytest.raises(PerceptionError) as info:
         parse_instruction('Visit each house at 0 m.')
     assert info.value.code == PerceptionCode.INVALID_INPUT
+
+
+@pytest.mark.parametrize('text, said', [
+    ('Fly over each house at -50 m.', '-50 m'),
+    ('Fly over each house at \u221250 m.', '-50 m'),
+    ('Fly over each house at an altitude of -50.', '-50'),
+    ('Visit the barns at minus 40 ft and return.', 'minus 40 ft'),
+    ('Fly around each building with a radius of -20 m.', '-20 m'),
+    ('Take off to -10 m, then visit every house at 60 m.', '-10 m'),
+    ('Fly over each house 30 m below the ground.', '30 m below the ground'),
+    ('Survey all barns at -100 m AMSL.', '-100 m'),
+])
+def test_negative_lengths_are_invalid_input_never_flown_positive(text, said):
+    with pytest.raises(PerceptionError) as info:
+        parse_instruction(text)
+    assert info.value.code == PerceptionCode.INVALID_INPUT
+    assert f'"{said}" is a negative number' in info.value.message
+
+
+def test_hyphens_and_ranges_are_not_signs():
+    spec = parse_instruction('Take-off to 30 m, then visit every house at 60 m.')
+    assert (spec.takeoff_altitude_m, spec.altitude_m) == (30.0, 60.0)
+    assert parse_instruction('Visit every house - 60 m high.').altitude_m == 60.0

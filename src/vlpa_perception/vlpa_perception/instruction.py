@@ -6,9 +6,10 @@ The parser scans the text for cues (pattern matches) in reading order:
   they are targets unless an avoid cue ("avoid", "stay away from", "do not fly over", ...) came
   earlier in the same sentence and no target verb ("fly around", "visit", ...) came after it;
 * lengths with units (m, ft, km; a bare number after "altitude"/"height" is taken as metres and
-  said so): orbit radius when "radius"/"distance" is next to it, take-off height when the clause
-  is about taking off or climbing, else flight altitude; "AMSL"/"above sea level" switches the
-  altitude frame to ``'amsl'``;
+  said so; a negative number, "-50", "minus 50", "50 m below the ground", is INVALID_INPUT, never
+  flown as its absolute value): orbit radius when "radius"/"distance" is next to it, take-off
+  height when the clause is about taking off or climbing, else flight altitude; "AMSL"/"above
+  sea level" switches the altitude frame to ``'amsl'``;
 * "fly around"/"orbit"/"circle" vs "fly over"; "return (home)"/"RTL" vs "do not return";
   "land" (and "land at the take-off point", which implies returning) vs "do not land".
 
@@ -59,8 +60,10 @@ _RETURN_RE = re.compile(
     r'|head(?:ing)? back|rtl|back to (?:home|base|the start|launch))\b')
 _LAND_RE = re.compile(r'\b(?:land(?:s|ing)?|touch(?:es|ing)? down)\b')
 _LENGTH_RE = re.compile(
-    r'(?<![\w.])(\d+(?:\.\d+)?)\s*(m|meters?|metres?|ft|feet|foot|km|kilometers?|kilometres?)?'
-    r'(?![\w])')
+    r'(?<![\w.])(-|(?:minus|negative) )?(\d+(?:\.\d+)?)\s*'
+    r'(m|meters?|metres?|ft|feet|foot|km|kilometers?|kilometres?)?(?![\w])')
+_BELOW_RE = re.compile(r'\s*(?:below|under(?:neath)?|beneath)\b(?: the)?'
+                       r' (?:ground|surface|home|take[- ]?off|sea level|start)\b')
 _ALT_WORD_RE = re.compile(r'\b(?:altitude|height|alt|elevation|agl|amsl|high)\b')
 _AMSL_WORDS = r'\b(?:amsl|msl|above (?:mean )?sea level)\b'
 _RELATIVE_WORDS = r'\b(?:agl|above (?:the )?(?:ground|home|take[- ]?off)|relative)\b'
@@ -144,13 +147,20 @@ def _scan_lengths(scan: _Scan, spec: MissionSpec, sentence_starts: list[int]) ->
     altitudes, radii, takeoffs = [], [], []
     previous_end = 0
     for match in scan.take(_LENGTH_RE):
-        value, unit = float(match.group(1)), match.group(2)
+        sign, value, unit = match.group(1), float(match.group(2)), match.group(3)
         start = max([s for s in sentence_starts if s <= match.start()] + [previous_end])
         previous_end = match.end()
         before = scan.text[start:match.start()]
         breaks = list(_CLAUSE_BREAK_RE.finditer(before))
         clause = before[breaks[-1].end():] if breaks else before
         after = scan.text[match.end():match.end() + 30]
+        below = _BELOW_RE.match(after) if unit else None
+        if sign or below:
+            said = match.group(0).strip() + (below.group(0) if below else '')
+            raise PerceptionError(
+                PerceptionCode.INVALID_INPUT,
+                f'"{said}" is a negative number: altitudes are heights above home (or above sea '
+                'level with AMSL) and, like radii, must be positive')
         if unit is None and not _ALT_WORD_RE.search(clause[-25:]):
             scan.mask[match.start():match.end()] = [False] * (match.end() - match.start())
             continue
@@ -260,7 +270,8 @@ def parse_instruction(text: str, default_altitude_m: float = 100.0,
     if not isinstance(text, str):
         raise PerceptionError(PerceptionCode.INVALID_INPUT,
                               f'instruction must be a str, got {type(text).__name__}')
-    normalised = text.lower().replace('\u2019', "'").replace('\u2010', '-')
+    normalised = text.lower().replace('\u2019', "'").replace('\u2010', '-') \
+        .replace('\u2212', '-')
     if not normalised.strip():
         raise PerceptionError(PerceptionCode.INSTRUCTION_NOT_UNDERSTOOD,
                               'the instruction is empty')
