@@ -50,11 +50,42 @@ def test_waypoints_per_target_and_rtl_without_land():
     assert mission.items[-1].frame == 2
 
 
-def test_land_at_last_point_when_not_returning():
-    options = MissionOptions(return_home=False, land=True)
+def test_land_at_the_last_target_only_when_asked():
+    options = MissionOptions(return_home=False, land=True, land_at_last_target=True)
     mission = build_mission(HOME, ROUTE[:4], [1, 3], options)
     assert commands(mission)[-1] == MAV_CMD_NAV_LAND
     assert (mission.items[-1].lat, mission.items[-1].lon) == TARGET_B
+
+
+def test_returning_missions_fly_the_routes_return_leg_then_land_or_rtl():
+    # the return leg's vertices are waypoints; RTL or LAND only once above home
+    for land, last in ((True, MAV_CMD_NAV_LAND), (False, MAV_CMD_NAV_RETURN_TO_LAUNCH)):
+        mission = build_mission(HOME, ROUTE, [1, 3], MissionOptions(land=land))
+        back_home = mission.items[-2]
+        assert (back_home.command, back_home.lat, back_home.lon) == (MAV_CMD_NAV_WAYPOINT, *HOME)
+        assert (mission.items[-3].lat, mission.items[-3].lon) == TARGET_B
+        assert commands(mission)[-1] == last
+
+
+@pytest.mark.parametrize('route, targets, options, words', [
+    # before: LAND at home (or RTL) straight from the last target, across whatever lies between
+    (ROUTE[:4], [1, 3], MissionOptions(), 'its return leg is missing'),
+    (ROUTE[:4], [1, 3], MissionOptions(land=False), 'its return leg is missing'),
+    # before: "land" without "return" landed on the last target's centre
+    (ROUTE[:4], [1, 3], MissionOptions(return_home=False),
+     'land needs exactly one of return_home'),
+    (ROUTE, [1, 3], MissionOptions(return_home=False, land_at_last_target=True),
+     'does not end at its last target'),
+    (ROUTE, [1, 3], MissionOptions(land_at_last_target=True),
+     'land needs exactly one of return_home'),
+    (ROUTE[:4], [1, 3], MissionOptions(return_home=False, land=False, land_at_last_target=True),
+     'land_at_last_target without land'),
+])
+def test_endings_that_would_skip_planning_are_refused(route, targets, options, words):
+    with pytest.raises(BridgeError) as error:
+        build_mission(HOME, route, targets, options)
+    assert error.value.code == BridgeCode.INVALID_INPUT
+    assert words in error.value.message
 
 
 def test_open_mission_ends_at_last_point():

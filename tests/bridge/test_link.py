@@ -136,7 +136,7 @@ def test_link_lost_is_reported_after_the_heartbeat_timeout(vehicle):
             time.sleep(0.05)
         assert link.state == LinkState.LOST
         assert events['state'] == [LinkState.CONNECTED, LinkState.LOST]
-        result = link.upload(planned_mission([HOME, (HOME[0] + 0.001, HOME[1])]))
+        result = link.upload(planned_mission([HOME, (HOME[0] + 0.001, HOME[1]), HOME]))
     assert result.code == BridgeCode.LINK_LOST
 
 
@@ -258,7 +258,7 @@ def test_no_vehicle_means_not_ready():
     link = MavlinkLink(LinkConfig(f'udpout:127.0.0.1:{free_udp_port()}', **FAST))
     with link:
         assert not link.wait_connected(0.5)
-        result = link.upload(planned_mission([HOME, (HOME[0] + 0.001, HOME[1])]))
+        result = link.upload(planned_mission([HOME, (HOME[0] + 0.001, HOME[1]), HOME]))
     assert result.code == BridgeCode.NOT_READY
 
 

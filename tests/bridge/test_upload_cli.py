@@ -117,7 +117,7 @@ def test_underground_file_missions_are_refused_before_connecting(tmp_path, capsy
 
 
 def test_amsl_plan_without_a_home_altitude_is_refused(tmp_path, capsys):
-    mission = build_mission(HOME, [HOME, (HOME[0] - 0.001, HOME[1])], [1],
+    mission = build_mission(HOME, [HOME, (HOME[0] - 0.001, HOME[1]), HOME], [1],
                             MissionOptions(altitude_frame='amsl', altitude_m=340.0,
                                            home_alt_amsl_m=259.0))
     path = tmp_path / 'amsl.plan'

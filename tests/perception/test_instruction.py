@@ -47,7 +47,11 @@ CORPUS = [
      dict(targets=['building'], obstacles=['water'], fly_around=True)),
     ('Scan every greenhouse at 35 m and land at home.',
      dict(targets=['building'], altitude_m=35.0, return_home=True, land=True)),
-    ('Visit the houses and land.', dict(targets=['building'], land=True)),
+    ('Visit the houses and land.', dict(targets=['building'], return_home=True, land=True)),
+    ('Visit the houses and land there.',
+     dict(targets=['building'], land=True, land_at_last_target=True)),
+    ('Fly over each barn at 40 m, do not return, land at the last target.',
+     dict(targets=['building'], altitude_m=40.0, land=True, land_at_last_target=True)),
     ('Fly to each church, avoid bodies of water, return to launch.',
      dict(targets=['building'], obstacles=['water'], return_home=True)),
     ('Fly around each building at a height of 100 m, return to home, and land at the take-off '
@@ -105,6 +109,9 @@ CONTRADICTORY = [
     'Fly around and fly over each building.',
     'Visit the buildings and avoid buildings.',
     'Fly over the barns with a radius of 20 m.',
+    'Visit the houses, do not return, and land.',
+    'Visit the houses, return home and land there.',
+    'Visit the houses and land at the last target, do not land.',
 ]
 
 
@@ -116,7 +123,8 @@ def test_corpus_is_large_enough():
 def test_corpus(text, expected):
     spec = parse_instruction(text)
     defaults = dict(obstacles=[], altitude_m=100.0, altitude_frame='relative', fly_around=False,
-                    orbit_radius_m=30.0, return_home=False, land=False, takeoff_altitude_m=None)
+                    orbit_radius_m=30.0, return_home=False, land=False,
+                    land_at_last_target=False, takeoff_altitude_m=None)
     for name, value in {**defaults, **expected}.items():
         got = getattr(spec, name)
         if isinstance(value, float):
@@ -192,3 +200,11 @@ def test_hyphens_and_ranges_are_not_signs():
     spec = parse_instruction('Take-off to 30 m, then visit every house at 60 m.')
     assert (spec.takeoff_altitude_m, spec.altitude_m) == (30.0, 60.0)
     assert parse_instruction('Visit every house - 60 m high.').altitude_m == 60.0
+
+
+def test_land_without_return_says_it_lands_at_home():
+    spec = parse_instruction('Visit the houses and land.')
+    assert any('land at home' in r for r in spec.recognised)
+    with pytest.raises(PerceptionError) as info:
+        parse_instruction('Visit the houses, do not return, and land.')
+    assert '"land there"' in info.value.message

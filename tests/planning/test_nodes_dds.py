@@ -13,6 +13,7 @@ import time
 import uuid
 from pathlib import Path
 
+import cv2
 import numpy as np
 import pytest
 
@@ -29,7 +30,10 @@ from vlpa_interfaces.msg import (ErrorCode, MissionOptions, PointedObject, Route
                                  Scene)
 from vlpa_interfaces.srv import OrderWaypoints  # noqa: E402
 
-from vlpa_planning.conversions import georef_to_msg  # noqa: E402
+from vlpa_bridge.builder import MissionOptions as BuildOptions, build_mission  # noqa: E402
+from vlpa_bridge.mission import MAV_CMD_NAV_LAND  # noqa: E402
+from vlpa_perception.synthetic import make_tile  # noqa: E402
+from vlpa_planning.conversions import georef_to_msg, path_to_latlon  # noqa: E402
 from vlpa_planning.geo import GeoReference, LocalFrame  # noqa: E402
 from vlpa_planning.planner import warm_up  # noqa: E402
 from vlpa_planning.ros_common import LATCHED  # noqa: E402
@@ -48,14 +52,15 @@ TIMEOUT_S = 20.0
 STARTUP_S = 120.0
 
 
-def _start(module: str, namespace: str, log: Path) -> subprocess.Popen:
+def _start(module: str, namespace: str, log: Path, params=()) -> subprocess.Popen:
     env = dict(os.environ)
     env['PYTHONPATH'] = os.pathsep.join(
         [str(SRC / 'vlpa_planning')] + ([env['PYTHONPATH']] if env.get('PYTHONPATH') else []))
+    args = [a for param in params for a in ('-p', param)]
     with open(log, 'w') as out:
         return subprocess.Popen([sys.executable, '-m', module, '--ros-args', '-r',
-                                 f'__ns:={namespace}'], stdout=out, stderr=subprocess.STDOUT,
-                                env=env)
+                                 f'__ns:={namespace}', *args], stdout=out,
+                                stderr=subprocess.STDOUT, env=env)
 
 
 @pytest.fixture(scope='module')
@@ -289,3 +294,72 @@ def test_orbits_crossing_an_obstacle_are_named_in_warnings(nodes):
     assert not [w for w in plain.warnings if 'orbit' in w]
     assert refined.options.orbit_radius_m == 120.0
     assert _xy(refined.path.poses) == _xy(plain.path.poses)
+
+
+@pytest.fixture(scope='module')
+def open_tour_nodes(nodes, tmp_path_factory):
+    """A TSP node with `tour: open` and an A* node, in their own namespace."""
+    node, _scene_pub, _procs, _logs = nodes
+    namespace = f'/open_t{uuid.uuid4().hex[:8]}'
+    logs = tmp_path_factory.mktemp('open_nodes')
+    procs = [_start('vlpa_planning.tsp_node', namespace, logs / 'tsp.log', ['tour:=open']),
+             _start('vlpa_planning.astar_node', namespace, logs / 'astar.log')]
+    client = rclpy.create_node('open_tour_client', namespace=namespace)
+    scene_pub = client.create_publisher(Scene, 'scene', LATCHED)
+    yield client, scene_pub, procs, logs
+    client.destroy_node()
+    for proc in procs:
+        proc.send_signal(signal.SIGINT)
+    for proc in procs:
+        try:
+            proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+
+
+def _crosses(mask: np.ndarray, a, b) -> bool:
+    """True when the pixel segment a-b touches a set pixel of `mask` (0.25 px steps)."""
+    n = int(math.dist(a, b) * 4) + 2
+    xs, ys = np.linspace(a[0], b[0], n), np.linspace(a[1], b[1], n)
+    return bool(mask[np.round(ys).astype(int), np.round(xs).astype(int)].any())
+
+
+@pytest.mark.parametrize('options', [MissionOptions(altitude_m=60.0, return_home=True),
+                                     MissionOptions(altitude_m=60.0, land=True)],
+                         ids=['return_home', 'land_implies_home'])
+def test_open_tour_returning_home_flies_a_planned_return_leg_clear_of_the_lake(
+        open_tour_nodes, options):
+    """tour: open orders as an open path, but a mission that returns home (or lands, at home)
+    gets the refined return leg: every flown segment of the built mission, return and landing
+    included, stays out of the tile's ground-truth lake (make_tile, not the planner's grid)."""
+    client, scene_pub, procs, logs = open_tour_nodes
+    _image, truth = make_tile(3)
+    lake = np.zeros((512, 512), np.uint8)
+    for outline in truth.lakes:
+        cv2.fillPoly(lake, [outline.reshape(-1, 1, 2)], 1)
+    home = (340.0, 220.0)
+    targets = [b.centre for b in truth.buildings if _crosses(lake, b.centre, home)]
+    assert len(targets) >= 3, 'seed 3 has buildings across the lake from this home'
+    mission_id = f'open_{uuid.uuid4().hex[:6]}'
+    scene = _scene(mission_id, targets, [outline.tolist() for outline in truth.lakes],
+                   home=home, options=options)
+    scene_pub.publish(scene)
+    try:
+        refined = _route(client, 'route/refined', mission_id)
+    except AssertionError:
+        raise AssertionError(''.join((logs / f).read_text() for f in ('tsp.log', 'astar.log')))
+    assert refined.error.code == ErrorCode.SUCCESS, refined.error.message
+    assert refined.closed and len(refined.leg_lengths_m) == len(targets) + 1
+    last = targets[refined.order[-1]]
+    assert _crosses(lake, last, home), 'a straight return would cross the lake'
+
+    home_latlon = GEOREF.pixel_to_latlon(*home)
+    mission = build_mission(home_latlon, path_to_latlon(refined.path, home_latlon),
+                            list(refined.target_pose_index),
+                            BuildOptions(altitude_m=60.0, land=True))
+    assert mission.items[-1].command == MAV_CMD_NAV_LAND
+    flown = [home] + [GEOREF.latlon_to_pixel(i.lat, i.lon) for i in mission.items]
+    assert flown[-1] == pytest.approx(home, abs=1e-3), 'the mission lands at home'
+    for a, b in zip(flown, flown[1:]):
+        assert not _crosses(lake, a, b), f'flown segment {a} -> {b} crosses the lake'

@@ -23,7 +23,7 @@ from sensor_msgs.msg import NavSatFix, NavSatStatus
 from vlpa_interfaces.msg import (ErrorCode, MissionOptions, MissionProgress, MissionStatus,
                                  Route)
 from vlpa_interfaces.srv import ClearMission, StartMission, UploadMission
-from vlpa_planning.conversions import error, path_to_latlon
+from vlpa_planning.conversions import error, path_to_latlon, returns_home
 from vlpa_planning.errors import PlanningError
 from vlpa_planning.ros_common import LATCHED, spin
 
@@ -169,8 +169,9 @@ class BridgeNode(Node):
             home_alt_amsl_m=home_alt,
             takeoff_altitude_m=options.takeoff_altitude_m or None,
             fly_around=options.fly_around, orbit_radius_m=options.orbit_radius_m,
-            orbit_turns=options.orbit_turns or 1.0, return_home=options.return_home,
-            land=options.land, firmware=self.get_parameter('firmware').value,
+            orbit_turns=options.orbit_turns or 1.0, return_home=returns_home(options),
+            land=options.land, land_at_last_target=options.land_at_last_target,
+            firmware=self.get_parameter('firmware').value,
             min_altitude_m=self.get_parameter('min_altitude_m').value,
             max_altitude_m=self.get_parameter('max_altitude_m').value,
             max_items=self.get_parameter('max_items').value)

@@ -60,8 +60,11 @@ class MissionOptions:
     carry them as given: 'relative' (MAV_FRAME_GLOBAL_RELATIVE_ALT, metres above home) or 'amsl'
     (MAV_FRAME_GLOBAL, metres above mean sea level). home_alt_amsl_m is NaN when unknown; AMSL
     altitudes need it. Every height above home must lie in [min_altitude_m, max_altitude_m].
-    End of the mission: return_home and land -> NAV_LAND at home; return_home only -> RTL;
-    land only -> NAV_LAND at the last route point; neither -> the mission ends at the last point.
+    End of the mission: return_home -> the route must end at home (its planned return leg, never
+    a straight line across obstacles), flown as waypoints, then NAV_LAND at home with land, else
+    RTL (from above home, so harmless); land_at_last_target (only when the instruction asks) ->
+    the route must end at its last target, NAV_LAND there (nothing checks the spot: a roof?);
+    neither -> the mission ends at the last point. land needs one of the two.
     """
 
     altitude_m: float = 100.0
@@ -73,6 +76,7 @@ class MissionOptions:
     orbit_turns: float = 1.0
     return_home: bool = True
     land: bool = True
+    land_at_last_target: bool = False
     firmware: str = 'ardupilot'
     min_altitude_m: float = 10.0
     max_altitude_m: float = 120.0
@@ -131,6 +135,11 @@ def _check_options(options: MissionOptions) -> None:
                        f'got {options.altitude_frame!r}')
     if options.firmware not in FIRMWARES:
         raise _invalid(f'firmware must be one of {FIRMWARES}, got {options.firmware!r}')
+    if options.land and options.return_home == options.land_at_last_target:
+        raise _invalid('land needs exactly one of return_home (land at home) and '
+                       'land_at_last_target')
+    if options.land_at_last_target and not options.land:
+        raise _invalid('land_at_last_target without land')
     _check_limits(options.min_altitude_m, options.max_altitude_m)
     frame = ALTITUDE_FRAMES[options.altitude_frame]
     takeoff = options.altitude_m if options.takeoff_altitude_m is None else \
@@ -178,6 +187,12 @@ def build_mission(home_latlon: tuple[float, float], route_latlon: Sequence[tuple
         if index in targets:
             raise _invalid(f'target route index {index} is listed twice')
         targets.add(index)
+    if options.return_home and not _same_place(route[-1], home_latlon):
+        raise _invalid(f'the mission returns home but the route ends at {route[-1]}, not at home '
+                       f'{tuple(home_latlon)}: its return leg is missing (plan a closed route)')
+    if options.land_at_last_target and max(targets, default=-1) != len(route) - 1:
+        raise _invalid('land_at_last_target: the route does not end at its last target '
+                       '(a closed route goes on to home)')
 
     frame = ALTITUDE_FRAMES[options.altitude_frame]
     alt = options.altitude_m

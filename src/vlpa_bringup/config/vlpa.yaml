@@ -26,7 +26,7 @@
 
 /**/tsp:
   ros__parameters:
-    tour: auto
+    tour: auto   # ordering objective; a mission returning home always gets its return leg
     time_budget_s: 0.3
 
 /**/astar:

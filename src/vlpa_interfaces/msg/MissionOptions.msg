@@ -9,5 +9,9 @@ float64 takeoff_altitude_m   # take-off altitude, in altitude_frame (0: same as 
 bool fly_around              # true: orbit every target (NAV_LOITER_TURNS); false: fly over it
 float64 orbit_radius_m       # orbit radius when fly_around
 float64 orbit_turns          # orbit turns when fly_around
-bool return_home             # the route is a closed tour ending at home
-bool land                    # land at home at the end (NAV_LAND) instead of RTL
+bool return_home             # the mission ends at home: the route gets a planned (obstacle-free)
+                             # return leg whatever the ordering, then RTL unless land
+bool land                    # land at the end (NAV_LAND) instead of RTL: at home, so it implies
+                             # return_home, unless land_at_last_target
+bool land_at_last_target     # with land, only when the instruction asks ("land there"): land at
+                             # the last target, not at home; nothing checks that spot (a roof?)

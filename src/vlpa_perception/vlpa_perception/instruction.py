@@ -11,7 +11,10 @@ The parser scans the text for cues (pattern matches) in reading order:
   height when the clause is about taking off or climbing, else flight altitude; "AMSL"/"above
   sea level" switches the altitude frame to ``'amsl'``;
 * "fly around"/"orbit"/"circle" vs "fly over"; "return (home)"/"RTL" vs "do not return";
-  "land" (and "land at the take-off point", which implies returning) vs "do not land".
+  "land" (at home: it implies returning, as does "land at the take-off point") vs "do not land";
+  only "land there" / "land at the last target" lands where the route ends (on the last target,
+  maybe a roof: nothing checks the spot), and "do not return" with a plain "land" is a
+  contradiction (where to land is not said).
 
 Nothing is guessed: no target class -> INSTRUCTION_NOT_UNDERSTOOD, conflicting options ->
 CONTRADICTORY_INSTRUCTION, both with a message naming what was and was not understood. Numbers in
@@ -38,6 +41,10 @@ _LAND_HOME_RE = re.compile(
     r' (?:the |its |your |our )?(?:home|base|start|launch|origin|departure|starting|'
     + _TAKEOFF + r')(?: point| position| site| pad| spot| location)?\b'
     r'|\bland(?:s|ing)? where (?:it|you|we|the \w+) (?:took off|started|take off|start)\b')
+_LAND_THERE_RE = re.compile(
+    r'\b(?:land(?:s|ing)?|touch(?:es|ing)? down) (?:right )?(?:there|on it'
+    r'|at (?:the )?(?:last|final) (?:target|waypoint|point|stop|one|location|position)'
+    r'|where (?:it|you|we|the \w+) (?:ends?|finish(?:es)?|stops?))\b')
 _AVOID_RE = re.compile(
     r"\b(?:avoid(?:s|ing)?|stay(?:ing)? (?:away|clear|out)|keep(?:ing)? (?:away|clear|out|off)"
     r"|steer(?:ing)? clear|(?:do not|don'?t|never|not to|without|must not|should not|shouldn'?t)"
@@ -95,6 +102,7 @@ class MissionSpec:
     orbit_radius_m: float = 30.0
     return_home: bool = False
     land: bool = False
+    land_at_last_target: bool = False
     takeoff_altitude_m: float | None = None
     recognised: list[str] = field(default_factory=list)
     ignored: list[str] = field(default_factory=list)
@@ -197,28 +205,40 @@ def _scan_lengths(scan: _Scan, spec: MissionSpec, sentence_starts: list[int]) ->
 def _scan_options(scan: _Scan, spec: MissionSpec) -> None:
     no_return = scan.take(_NO_RETURN_RE)
     no_land = scan.take(_NO_LAND_RE)
+    land_there = scan.take(_LAND_THERE_RE)
     land_home = scan.take(_LAND_HOME_RE)
     returns = scan.take(_RETURN_RE)
     lands = scan.take(_LAND_RE)
     if no_return and (returns or land_home):
         said = (returns or land_home)[0].group(0)
         raise _contradiction(f'"{no_return[0].group(0)}" contradicts "{said}"', scan.recognised)
-    if no_land and (lands or land_home):
-        said = (lands or land_home)[0].group(0)
+    if no_land and (lands or land_home or land_there):
+        said = (lands or land_home or land_there)[0].group(0)
         raise _contradiction(f'"{no_land[0].group(0)}" contradicts "{said}"', scan.recognised)
-    spec.return_home = bool(returns or land_home)
-    spec.land = bool(lands or land_home)
+    if land_there and (returns or land_home):
+        said = (returns or land_home)[0].group(0)
+        raise _contradiction(f'"{land_there[0].group(0)}" contradicts "{said}"',
+                             scan.recognised)
+    if no_return and lands and not land_there:
+        raise _contradiction(f'"{lands[0].group(0)}" lands at home, which "'
+                             f'{no_return[0].group(0)}" rules out; say "land there" or "land at '
+                             'the last target" to land where the route ends', scan.recognised)
+    spec.land_at_last_target = bool(land_there)
+    spec.land = bool(lands or land_home or land_there)
+    spec.return_home = bool(returns or land_home or (lands and not land_there))
     if no_return:
         scan.recognised.append(f'no return (from "{no_return[0].group(0)}")')
     if no_land:
         scan.recognised.append(f'no landing (from "{no_land[0].group(0)}")')
     if returns:
         scan.recognised.append(f'return home (from "{returns[0].group(0)}")')
-    if land_home:
+    if land_there:
+        scan.recognised.append('land at the last target, wherever it is (a roof, ...) (from '
+                               f'"{land_there[0].group(0)}")')
+    elif land_home:
         scan.recognised.append(f'land at the take-off point (from "{land_home[0].group(0)}")')
     elif lands:
-        where = 'at home' if spec.return_home else 'at the last waypoint'
-        scan.recognised.append(f'land {where} (from "{lands[0].group(0)}")')
+        scan.recognised.append(f'land at home, returning there (from "{lands[0].group(0)}")')
 
 
 def _scan_objects(scan: _Scan, spec: MissionSpec) -> None:

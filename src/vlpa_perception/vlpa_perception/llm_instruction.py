@@ -142,8 +142,8 @@ def spec_from_reply(reply: str, default_altitude_m: float = 100.0,
     if frame not in ('relative', 'amsl'):
         raise _bad_reply(f'has altitude_frame {frame!r} (not relative or amsl)', reply)
     fly_around = _flag(obj, 'fly_around', reply)
-    spec.return_home = bool(_flag(obj, 'return_home', reply))
     spec.land = bool(_flag(obj, 'land', reply))
+    spec.return_home = bool(_flag(obj, 'return_home', reply)) or spec.land  # lands at home
     if altitude is not None:
         spec.altitude_m, spec.altitude_frame = altitude, frame
         spec.recognised.append(f'altitude {altitude:g} m {frame}')
@@ -160,8 +160,7 @@ def spec_from_reply(reply: str, default_altitude_m: float = 100.0,
     if spec.return_home:
         spec.recognised.append('return home')
     if spec.land:
-        spec.recognised.append('land ' + ('at home' if spec.return_home
-                                          else 'at the last waypoint'))
+        spec.recognised.append('land at home')
     both = [label for label in spec.targets if label in spec.obstacles]
     if both:
         raise _contradiction(f'{", ".join(both)} asked for as both target and obstacle', spec)

@@ -87,7 +87,8 @@ def _options_msg(spec) -> MissionOptions:
         altitude_m=float(spec.altitude_m), altitude_frame=frame,
         takeoff_altitude_m=float(spec.takeoff_altitude_m or 0.0), fly_around=spec.fly_around,
         orbit_radius_m=float(spec.orbit_radius_m), orbit_turns=1.0,
-        return_home=spec.return_home, land=spec.land)
+        return_home=spec.return_home, land=spec.land,
+        land_at_last_target=spec.land_at_last_target)
 
 
 class _Loading:

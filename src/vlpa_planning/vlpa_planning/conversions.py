@@ -4,7 +4,8 @@ Shared by every node of the graph, so the tile, home and `map` frame mean the sa
 """
 from geometry_msgs.msg import Point32, Polygon, PoseStamped
 from nav_msgs.msg import Path
-from vlpa_interfaces.msg import ErrorCode, GeoReference as GeoReferenceMsg, PointedObject, Route
+from vlpa_interfaces.msg import (ErrorCode, GeoReference as GeoReferenceMsg, MissionOptions,
+                                 PointedObject, Route)
 
 from vlpa_planning.errors import PlanningCode, PlanningError
 from vlpa_planning.geo import GeoReference, LocalFrame, path_length_m
@@ -26,6 +27,12 @@ def georef_to_msg(georef: GeoReference) -> GeoReferenceMsg:
     return GeoReferenceMsg(nw_lat=georef.nw_lat, nw_lon=georef.nw_lon, se_lat=georef.se_lat,
                            se_lon=georef.se_lon, width_px=georef.width_px,
                            height_px=georef.height_px)
+
+
+def returns_home(options: MissionOptions) -> bool:
+    """Whether the mission ends at home: asked to return, or to land (at home) anywhere but at
+    the last target (MissionOptions.msg)."""
+    return options.return_home or (options.land and not options.land_at_last_target)
 
 
 def default_home_pixel(georef: GeoReference) -> tuple[float, float]:

@@ -1,7 +1,9 @@
 """The TSP node: `scene` -> `route/ordered` (latched), plus the `order_waypoints` service.
 
 Orders the scene's targets from home on obstacle-aware distances (vlpa_planning.planner); the
-ordered route's legs are straight, the A* node refines them.
+ordered route's legs are straight, the A* node refines them. A mission that returns home gets
+the return leg (the route is closed) whatever the `tour` parameter, which only chooses the
+ordering objective; `tour: closed` also closes the route of a mission that does not return.
 """
 import time
 
@@ -10,7 +12,8 @@ from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
 from vlpa_interfaces.msg import ErrorCode, Route, Scene
 from vlpa_interfaces.srv import OrderWaypoints
 
-from vlpa_planning.conversions import error, fill_route_geometry, georef_from_msg, route_from
+from vlpa_planning.conversions import (error, fill_route_geometry, georef_from_msg, returns_home,
+                                       route_from)
 from vlpa_planning.planner import order_targets, warm_up
 from vlpa_planning.ros_common import (LATCHED, declare_grid_parameters, grid_of, spin,
                                       stage_error)
@@ -23,8 +26,9 @@ class TspNode(Node):
         declare_grid_parameters(self)
         warm_up()
         self.declare_parameter('tour', 'auto', ParameterDescriptor(
-            description='auto: closed tour when the mission returns home, else open path; '
-                        'or force "open" / "closed"'))
+            description='Ordering objective. auto: closed tour when the mission returns home, '
+                        'else open path; or force "open" / "closed". A mission that returns '
+                        'home always gets its return leg'))
         if self.get_parameter('tour').value not in ('auto', 'open', 'closed'):
             raise ValueError(f'tour must be auto, open or closed, got '
                              f'{self.get_parameter("tour").value!r}')
@@ -35,16 +39,16 @@ class TspNode(Node):
         self.create_subscription(Scene, 'scene', self._on_scene, LATCHED)
         self.create_service(OrderWaypoints, 'order_waypoints', self._on_order)
 
-    def _closed(self, scene: Scene) -> bool:
+    def _closed_objective(self, scene: Scene) -> bool:
         tour = self.get_parameter('tour').value
-        return scene.options.return_home if tour not in ('open', 'closed') else tour == 'closed'
+        return returns_home(scene.options) if tour == 'auto' else tour == 'closed'
 
     def order(self, scene: Scene) -> Route:
         started = time.perf_counter()
         route = route_from(scene, scene.error, self.get_clock().now().to_msg())
         if scene.error.code != ErrorCode.SUCCESS:
             return route
-        route.closed = self._closed(scene)
+        route.closed = returns_home(scene.options) or self._closed_objective(scene)
         try:
             self._order(scene, route)
         except Exception as exc:  # every failure becomes the route's code, none kills the node
@@ -56,7 +60,8 @@ class TspNode(Node):
         georef = georef_from_msg(scene.georef)
         home_px = georef.latlon_to_pixel(scene.home.latitude, scene.home.longitude)
         targets_px = [(t.x, t.y) for t in scene.targets]
-        result = order_targets(home_px, targets_px, grid_of(self, scene), closed=route.closed,
+        result = order_targets(home_px, targets_px, grid_of(self, scene),
+                               closed=self._closed_objective(scene),
                                time_budget_s=self.get_parameter('time_budget_s').value)
         route.warnings.extend(result.warnings)
         route.error = error(result.code, result.message)
