@@ -30,7 +30,7 @@
 
 /**/tsp:
   ros__parameters:
-    tour: auto
+    tour: auto   # ordering objective; a mission returning home always gets its return leg
     time_budget_s: 0.3
 
 /**/astar:
@@ -42,6 +42,8 @@
     connection_url: ""
     auto_upload: false
     firmware: ardupilot
+    # home_alt_amsl_m: unset (NaN): AMSL missions need it (or a route home altitude)
+    min_altitude_m: 10.0
     max_altitude_m: 120.0
     max_items: 700
     link_timeout_s: 3.0

@@ -6,6 +6,7 @@ background; until they are ready their requests are answered with NOT_READY, and
 load with BACKEND_FAILURE. No request can take the node down: failures become error codes.
 """
 import dataclasses
+import math
 import threading
 
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
@@ -86,7 +87,8 @@ def _options_msg(spec) -> MissionOptions:
         altitude_m=float(spec.altitude_m), altitude_frame=frame,
         takeoff_altitude_m=float(spec.takeoff_altitude_m or 0.0), fly_around=spec.fly_around,
         orbit_radius_m=float(spec.orbit_radius_m), orbit_turns=1.0,
-        return_home=spec.return_home, land=spec.land)
+        return_home=spec.return_home, land=spec.land,
+        land_at_last_target=spec.land_at_last_target)
 
 
 class _Loading:
@@ -267,6 +269,7 @@ class PointingNode(Node):
         else:
             home_lat, home_lon = georef.pixel_to_latlon(*default_home_pixel(georef))
         scene.home.latitude, scene.home.longitude = home_lat, home_lon
+        scene.home.altitude = math.nan  # unknown: a request carries no home altitude
         scene.home.header = scene.header
 
 
