@@ -26,7 +26,7 @@ from vlpa_interfaces.msg import ErrorCode, MissionOptions, MissionProgress, Miss
 from vlpa_interfaces.srv import ClearMission, StartMission, UploadMission
 
 os.environ['MAVLINK20'] = '1'
-from pymavlink import mavwp  # noqa: E402
+from pymavlink import mavutil, mavwp  # noqa: E402
 
 from vlpa_bridge.mission import (MAV_CMD_NAV_LOITER_TURNS, MAV_CMD_NAV_RETURN_TO_LAUNCH,  # noqa
                                  MAV_CMD_NAV_TAKEOFF, MAV_CMD_NAV_WAYPOINT)
@@ -282,6 +282,26 @@ def test_start_reports_each_step_and_a_parameter_skips_mission_start(px4):
     assert px4.status('tour', MissionStatus.STATE_ACTIVE).error.code == ErrorCode.SUCCESS
 
 
+def test_start_reads_the_mission_back_and_does_not_arm_one_changed_behind_its_back(ros, tmp_path):
+    bridge = Bridge(tmp_path, firmware='px4', mission_start_command=False)
+    try:
+        uploaded = bridge.call('upload', UploadMission.Request(route=make_route('ours')))
+        assert uploaded.error.code == ErrorCode.SUCCESS, uploaded.error.message
+        other = mavutil.mavlink_connection(bridge.vehicle.url, source_system=254)  # another GCS
+        try:
+            other.wait_heartbeat(timeout=5)
+            other.mav.mission_clear_all_send(other.target_system, other.target_component)
+            bridge.vehicle.wait_for('clear')
+        finally:
+            other.close()
+        refused = bridge.call('start', StartMission.Request())
+        assert refused.error.code == ErrorCode.READBACK_MISMATCH, refused.error.message
+        assert 'not arming' in refused.error.message
+        assert not [e for e in bridge.vehicle.events if e['event'] in ('arm', 'mode')]
+    finally:
+        bridge.close()
+
+
 def step_through(bridge: Bridge, mission_id: str) -> list[MissionProgress]:
     """Complete every item on the vehicle; the progress messages of `mission_id` seen."""
     count = next(s.item_count for s in reversed(bridge.statuses) if s.mission_id == mission_id)
@@ -518,10 +538,12 @@ def test_ardupilot_auto_upload_and_home_at_seq_zero(ros, tmp_path):
         assert [e['event'] for e in bridge.vehicle.events].count('mission') == 1, \
             'the stale route was uploaded too'
 
-        # first_item 0 is row 1 (ArduPilot seq 1); MAVSDK refuses ArduPilot's AUTO mode number
+        # first_item 0 is row 1 (ArduPilot seq 1); MAVSDK's vehicle type (GENERIC) has no
+        # ArduPilot AUTO mode, so nothing is armed and no mode sent
         start = bridge.call('start', StartMission.Request(first_item=0))
-        assert start.error.code == ErrorCode.VEHICLE_REJECTED, start.error.message
+        assert start.error.code == ErrorCode.INVALID_INPUT, start.error.message
         assert 'mission mode' in start.error.message
+        assert not [e for e in bridge.vehicle.events if e['event'] in ('arm', 'mode')]
         bridge.vehicle.wait_for('current', where=lambda e: e['seq'] == 1)
 
         progress = step_through(bridge, 'auto')

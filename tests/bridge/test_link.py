@@ -8,10 +8,11 @@ import threading
 import time
 
 import pytest
+from pymavlink import mavutil
 
 from vlpa_bridge.builder import MissionOptions, build_mission
 from vlpa_bridge.errors import BridgeCode, BridgeError
-from vlpa_bridge.link import LinkConfig, LinkState, MavlinkLink
+from vlpa_bridge.link import LinkConfig, LinkState, MavlinkLink, ardupilot_auto_mode
 from vlpa_bridge.wire import to_wire
 from vlpa_bridge.mission import MAV_CMD_NAV_LOITER_TURNS, Mission, MissionItem
 
@@ -214,12 +215,34 @@ def test_start_is_explicit_and_reports_each_step(vehicle, route):
     assert 'mission start' in unanswered.message
 
 
-def test_ardupilot_mode_number_is_refused_by_a_px4_style_vehicle(vehicle):
+@pytest.mark.parametrize('mav_type, auto', [
+    (mavutil.mavlink.MAV_TYPE_QUADROTOR, 3), (mavutil.mavlink.MAV_TYPE_HEXAROTOR, 3),
+    (mavutil.mavlink.MAV_TYPE_FIXED_WING, 10), (mavutil.mavlink.MAV_TYPE_VTOL_QUADROTOR, 10),
+    (mavutil.mavlink.MAV_TYPE_GROUND_ROVER, 10), (mavutil.mavlink.MAV_TYPE_SURFACE_BOAT, 10),
+    (mavutil.mavlink.MAV_TYPE_SUBMARINE, 3)])
+def test_ardupilot_auto_is_the_vehicle_types_own_mode_number(mav_type, auto):
+    # ArduPilot's docs: Copter AUTO 3, Plane AUTO 10 (3 is TRAINING), Rover AUTO 10 (3 is
+    # STEERING), Sub AUTO 3.
+    assert ardupilot_auto_mode(mav_type) == auto
+
+
+def test_a_vehicle_type_without_an_ardupilot_auto_mode_is_refused():
+    with pytest.raises(BridgeError) as caught:
+        ardupilot_auto_mode(mavutil.mavlink.MAV_TYPE_GENERIC)
+    assert caught.value.code == BridgeCode.INVALID_INPUT and 'GENERIC' in caught.value.message
+    with pytest.raises(BridgeError) as caught:
+        ardupilot_auto_mode(None)
+    assert caught.value.code == BridgeCode.NOT_READY
+
+
+def test_no_ardupilot_mode_is_sent_to_a_vehicle_of_unknown_type(vehicle):
+    # MAVSDK's autopilot says MAV_TYPE_GENERIC: no AUTO number is known for it, so none is sent
     link, _ = make_link(vehicle, 'ardupilot')
     with link:
-        result = link.start(arm=False, mission_start=False)
-    assert result.code == BridgeCode.VEHICLE_REJECTED
-    assert 'MAV_RESULT_TEMPORARILY_REJECTED' in result.message
+        result = link.start(mission_start=False)
+    assert result.code == BridgeCode.INVALID_INPUT
+    assert 'MAV_TYPE_GENERIC' in result.message
+    assert not [e for e in vehicle.events if e['event'] in ('arm', 'mode')], 'armed anyway'
 
 
 def test_signed_messages_are_understood_by_the_vehicle(vehicle, route, tmp_path):

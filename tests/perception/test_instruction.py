@@ -208,3 +208,10 @@ def test_land_without_return_says_it_lands_at_home():
     with pytest.raises(PerceptionError) as info:
         parse_instruction('Visit the houses, do not return, and land.')
     assert '"land there"' in info.value.message
+
+
+def test_an_instruction_in_another_script_names_its_words_and_says_english_only():
+    with pytest.raises(PerceptionError) as caught:
+        parse_instruction('Облетите каждое здание на высоте 100 м и вернитесь домой')
+    assert caught.value.code == PerceptionCode.INSTRUCTION_NOT_UNDERSTOOD
+    assert "'здание'" in caught.value.message and 'English only' in caught.value.message

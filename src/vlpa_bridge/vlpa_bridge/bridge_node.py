@@ -30,7 +30,7 @@ from vlpa_planning.ros_common import LATCHED, PipelineSubscription, spin
 from vlpa_bridge.builder import MissionOptions as BuildOptions
 from vlpa_bridge.builder import build_mission, geofence_from_bounds
 from vlpa_bridge.errors import BridgeCode, BridgeError
-from vlpa_bridge.link import LinkConfig, LinkState, MavlinkLink
+from vlpa_bridge.link import CommandResult, LinkConfig, LinkState, MavlinkLink
 from vlpa_bridge.output_roots import default_roots, resolve_output_dir
 from vlpa_bridge.wire import compare_wire, to_wire
 from vlpa_bridge.qgc_files import read_mission_file, write_plan, write_waypoints
@@ -336,8 +336,9 @@ class BridgeNode(Node):
         return response
 
     def _on_start(self, request, response):
-        """Make waypoints row `first_item` (0 or 1: the first flight item) current, arm, switch
-        to the mission mode and, with `mission_start_command`, send MAV_CMD_MISSION_START."""
+        """Read the vehicle's mission back and compare it with the verified upload, then make
+        waypoints row `first_item` (0 or 1: the first flight item) current, arm, switch to the
+        mission mode and, with `mission_start_command`, send MAV_CMD_MISSION_START."""
         uploaded = self._uploaded
         if self._link is not None and uploaded is None:
             response.error = error(ErrorCode.NOT_READY, 'no verified mission on the vehicle: '
@@ -352,7 +353,20 @@ class BridgeNode(Node):
             return response
 
         def run():
-            offset = 0 if self._link.config.convention == 'ardupilot' else 1
+            # Arm only what the vehicle holds now: another ground station or a reboot may have
+            # changed it since our upload was verified.
+            convention = self._link.config.convention
+            held = self._link.download()
+            if not held.ok:
+                return CommandResult(held.code, f'not arming: reading the mission back failed: '
+                                     f'{held.message}')
+            difference = compare_wire(to_wire(uploaded[0], convention), list(held.items),
+                                      convention)
+            if difference is not None:
+                return CommandResult(BridgeCode.READBACK_MISMATCH,
+                                     f'not arming: the vehicle no longer holds the verified '
+                                     f'mission ({difference}); upload it again')
+            offset = 0 if convention == 'ardupilot' else 1
             current = self._link.set_current(first - offset)
             if not current.ok:
                 return current

@@ -43,9 +43,27 @@ _MISSION_TYPE = _mav.MAV_MISSION_TYPE_MISSION
 _MISSION_REPLIES = ('MISSION_REQUEST_INT', 'MISSION_REQUEST', 'MISSION_ACK', 'MISSION_COUNT',
                     'MISSION_ITEM_INT', 'COMMAND_ACK', 'MISSION_CURRENT')
 
-# PX4 custom mode AUTO (main 4) / MISSION (sub 4); ArduCopter custom mode AUTO = 3.
+# PX4 custom mode AUTO (main 4) / MISSION (sub 4).
 _PX4_AUTO_MISSION = (4, 4)
-_ARDUCOPTER_AUTO = 3
+
+
+def ardupilot_auto_mode(mav_type: int | None) -> int:
+    """ArduPilot's custom mode number of AUTO for a HEARTBEAT's MAV_TYPE, from pymavlink's
+    per-vehicle tables: Copter and Sub 3, Plane (VTOLs included) and Rover 10; the numbers
+    differ per vehicle (3 is TRAINING on Plane, STEERING on Rover), see
+    https://ardupilot.org/dev/docs/mavlink-get-set-flightmode.html. BridgeError when the type
+    is unknown or has no AUTO mode: a wrong mode number is never sent."""
+    if mav_type is None:
+        raise BridgeError(BridgeCode.NOT_READY,
+                          'the vehicle\'s type is not known yet (no HEARTBEAT from it)')
+    modes = mavutil.mode_mapping_byname(mav_type) or {}
+    if 'AUTO' not in modes:
+        name = _mav.enums['MAV_TYPE'][mav_type].name if mav_type in _mav.enums['MAV_TYPE'] \
+            else str(mav_type)
+        raise BridgeError(BridgeCode.INVALID_INPUT,
+                          f'no ArduPilot AUTO mode is known for vehicle type {name}; '
+                          'switch modes on the vehicle or use firmware px4')
+    return modes['AUTO']
 
 
 class LinkState(enum.Enum):
@@ -82,7 +100,6 @@ class LinkConfig:
     signing_key_file: str | None = None
     signing_link_id: int = 0
     accept_unsigned: bool = False   # with signing: also accept unsigned messages from the vehicle
-    ardupilot_auto_mode: int = _ARDUCOPTER_AUTO   # custom mode of AUTO: Copter 3, Plane 10
 
 
 @dataclass(frozen=True)
@@ -283,6 +300,7 @@ class MavlinkLink:
         self._replies: queue.Queue = queue.Queue()
         self._state = LinkState.WAITING
         self._last_heartbeat = 0.0
+        self._vehicle_type: int | None = None  # MAV_TYPE of the vehicle's HEARTBEAT
         self._state_changed = threading.Condition(self._state_lock)
         self._collecting = threading.Event()
         self._total = 0
@@ -403,6 +421,7 @@ class MavlinkLink:
                 self._target_component = msg.get_srcComponent()
             if self._target_system is not None and self._from_target(msg):
                 self._last_heartbeat = time.monotonic()
+                self._vehicle_type = msg.type
                 self._set_state(LinkState.CONNECTED)
             return
         if self._target_system is None or not self._from_target(msg):
@@ -702,9 +721,12 @@ class MavlinkLink:
         with self._operation() as not_ready:
             if not_ready is not None:
                 return CommandResult(*not_ready)
-            if self.config.convention == 'ardupilot':
-                mode = (float(_mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED),
-                        float(self.config.ardupilot_auto_mode), 0.0)
+            if self.config.convention == 'ardupilot' and set_mode:
+                try:
+                    auto = ardupilot_auto_mode(self._vehicle_type)
+                except BridgeError as exc:
+                    return CommandResult(exc.code, f'mission mode: {exc.message}')
+                mode = (float(_mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED), float(auto), 0.0)
             else:
                 mode = (float(_mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED),
                         *(float(m) for m in _PX4_AUTO_MISSION))

@@ -125,7 +125,7 @@ class _Scan:
         return found
 
     def leftover_words(self) -> list[str]:
-        words = re.finditer(r"[a-z][a-z'-]*", self.text)
+        words = re.finditer(r"[^\W\d_][\w'-]*", self.text)  # letters of any script
         return [w.group(0) for w in words
                 if not any(self.mask[w.start():w.end()]) and w.group(0) not in _STOPWORDS]
 
@@ -307,8 +307,10 @@ def parse_instruction(text: str, default_altitude_m: float = 100.0,
     if not spec.targets:
         understood = '; '.join(scan.recognised) or 'nothing'
         missing = ', '.join(repr(w) for w in spec.ignored) or 'none'
+        english = '' if all(w.isascii() for w in spec.ignored) else \
+            ' (these rules read English only; instruction_parser llm or remote_llm reads others)'
         raise PerceptionError(
             PerceptionCode.INSTRUCTION_NOT_UNDERSTOOD,
             f'no target object class recognised; understood: {understood}; '
-            f'words not understood: {missing}')
+            f'words not understood: {missing}{english}')
     return spec
