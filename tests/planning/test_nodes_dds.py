@@ -270,6 +270,49 @@ def test_failures_arrive_as_routes_and_the_nodes_keep_serving(nodes):
     assert all(proc.poll() is None for proc in procs.values())
 
 
+def _malformed_scenes():
+    """Scenes a stranger could publish: every field the planning nodes read, broken."""
+    nan, inf = float('nan'), float('inf')
+    cases = {}
+    s = cases['nan_target'] = _scene('nan_target', TARGETS[:2], [])
+    s.targets[0].x = nan
+    s = cases['inf_home'] = _scene('inf_home', TARGETS[:2], [])
+    s.home.latitude = inf
+    s = cases['zero_tile'] = _scene('zero_tile', TARGETS[:2], [])
+    s.georef.width_px = 0
+    s = cases['inverted_tile'] = _scene('inverted_tile', TARGETS[:2], [])
+    s.georef.nw_lat, s.georef.se_lat = s.georef.se_lat, s.georef.nw_lat
+    s = cases['nan_region'] = _scene('nan_region', TARGETS[:2], [BLOCK])
+    s.obstacles[0].region.points[1].x = nan
+    s = cases['huge_region'] = _scene('huge_region', TARGETS[:2], [BLOCK])
+    s.obstacles[0].region = _polygon([(150 + (k % 200), 150 + (k // 200)) for k in range(40000)])
+    s = cases['many_targets'] = _scene('many_targets', [(10.0 + k % 400, 480.0) for k in
+                                                        range(800)], [])
+    s = cases['nan_altitude'] = _scene('nan_altitude', TARGETS[:2], [])
+    s.options.altitude_m = nan
+    s = cases['wrong_frame'] = _scene('wrong_frame', TARGETS[:2], [])
+    s.header.frame_id = 'earth'
+    s = cases['far_outside'] = _scene('far_outside', [(1e12, -1e12)], [])
+    return cases
+
+
+def test_malformed_scenes_get_a_route_with_a_code_and_no_node_dies(nodes):
+    node, scene_pub, procs, logs = nodes
+    cases = _malformed_scenes()
+    for scene in cases.values():
+        scene_pub.publish(scene)
+    for mission_id in cases:
+        refined = _route(node, 'route/refined', mission_id)
+        if refined.error.code != ErrorCode.SUCCESS:
+            assert refined.error.code != ErrorCode.UNKNOWN, \
+                f'{mission_id}: a bad input must get its own code: {refined.error.message}'
+            assert refined.error.message
+    assert all(proc.poll() is None for proc in procs.values()), \
+        {name: (logs / f'{name}.log').read_text()[-2000:] for name in procs}
+    scene_pub.publish(_scene('after_fuzz', TARGETS[:3], [BLOCK]))
+    assert _route(node, 'route/refined', 'after_fuzz').error.code == ErrorCode.SUCCESS
+
+
 def _pose(xy) -> PoseStamped:
     pose = PoseStamped()
     pose.header.frame_id = 'map'
