@@ -19,6 +19,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/MissionStatus.msg"
   "msg/MissionProgress.msg"
   "msg/ActiveMissions.msg"
+  "msg/HomePosition.msg"
   "srv/PointObjects.srv"
   "srv/ParseInstruction.srv"
   "srv/OrderWaypoints.srv"

@@ -22,7 +22,8 @@ from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
 from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import NavSatFix
-from vlpa_interfaces.msg import ErrorCode, MissionOptions, MissionProgress, MissionStatus, Route
+from vlpa_interfaces.msg import (ErrorCode, HomePosition, MissionOptions,  # noqa: E402
+                                 MissionProgress, MissionStatus, Route)
 from vlpa_interfaces.srv import ClearMission, StartMission, UploadMission
 
 os.environ['MAVLINK20'] = '1'
@@ -348,6 +349,20 @@ def test_vehicle_position_arrives_as_navsatfix(px4):
     assert fix.status.status == fix.status.STATUS_FIX
     assert fix.position_covariance_type == fix.COVARIANCE_TYPE_DIAGONAL_KNOWN
     assert list(fix.position_covariance[::4]) == pytest.approx([0.64, 0.64, 2.25], abs=1e-3)
+
+
+def test_the_vehicles_home_position_arrives_latched(px4):
+    homes = []
+    sub = px4.node.create_subscription(HomePosition, 'vehicle/home', homes.append, LATCHED)
+    try:
+        deadline = time.monotonic() + TIMEOUT_S
+        while not homes and time.monotonic() < deadline:
+            rclpy.spin_once(px4.node, timeout_sec=0.1)
+    finally:
+        px4.node.destroy_subscription(sub)
+    assert homes, 'no vehicle/home'
+    home = homes[-1]
+    assert (home.latitude, home.longitude) == pytest.approx((42.88, -85.41), abs=1e-6)
 
 
 def test_without_gps_raw_int_a_fix_has_no_altitude_rather_than_one_above_sea_level():

@@ -375,3 +375,36 @@ def test_link_recovers_when_the_vehicle_comes_back(vehicle, route):
     assert result.code == BridgeCode.SUCCESS, result.message
     assert len(received) == len(planned_mission(route).items) + 1
     assert events['state'] == [LinkState.CONNECTED, LinkState.LOST, LinkState.CONNECTED]
+
+
+def test_home_position_is_asked_for_on_connection_and_reported_with_its_altitude():
+    """A pymavlink autopilot that answers MAV_CMD_REQUEST_MESSAGE(HOME_POSITION) (MAVSDK's
+    server sends no home altitude, so it cannot show the conversion)."""
+    port = free_udp_port()
+    autopilot = mavutil.mavlink_connection(f'udpin:127.0.0.1:{port}', source_system=1,
+                                           source_component=1)
+    homes, stop = [], threading.Event()
+
+    def fly():
+        while not stop.is_set():
+            autopilot.mav.heartbeat_send(mavutil.mavlink.MAV_TYPE_QUADROTOR,
+                                         mavutil.mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA, 0, 0, 0)
+            msg = autopilot.recv_match(type='COMMAND_LONG', blocking=True, timeout=0.2)
+            if msg is not None and msg.command == mavutil.mavlink.MAV_CMD_REQUEST_MESSAGE \
+                    and int(msg.param1) == mavutil.mavlink.MAVLINK_MSG_ID_HOME_POSITION:
+                autopilot.mav.home_position_send(428812345, -854123456, 259123, 0, 0, 0,
+                                                 [1, 0, 0, 0], 0, 0, 0)
+    thread = threading.Thread(target=fly)
+    thread.start()
+    link = MavlinkLink(LinkConfig(f'udpout:127.0.0.1:{port}', **FAST),
+                       on_home=lambda *home: homes.append(home))
+    try:
+        with link:
+            deadline = time.monotonic() + 5
+            while not homes and time.monotonic() < deadline:
+                time.sleep(0.05)
+    finally:
+        stop.set()
+        thread.join()
+        autopilot.close()
+    assert homes and homes[0] == pytest.approx((42.8812345, -85.4123456, 259.123))

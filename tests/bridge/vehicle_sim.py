@@ -72,6 +72,8 @@ def main():
     stop = threading.Event()
 
     def publish_positions():
+        # MAVSDK 4.1 sends this home's altitude as 0 (seen here); test_link checks altitudes
+        telemetry.publish_home(Position(args.lat, args.lon, 0.0, 0.0))
         while not stop.is_set():
             position = Position(args.lat, args.lon, 300.0, 100.0)
             telemetry.publish_position(position, VelocityNed(0.0, 0.0, 0.0), Heading(90.0))

@@ -19,13 +19,16 @@ import rclpy
 from action_msgs.msg import GoalStatus
 from rclpy.action import ActionClient
 from rclpy.executors import SingleThreadedExecutor
+from rclpy.qos import qos_profile_sensor_data
 from rclpy.task import Future
+from sensor_msgs.msg import NavSatFix, NavSatStatus
 from vlpa_interfaces.action import PlanMission
-from vlpa_interfaces.msg import ErrorCode
+from vlpa_interfaces.msg import ErrorCode, MissionRequest
 
 from vlpa_bringup import plan_client
 from vlpa_bringup.graph import GraphError
 from vlpa_bringup.plan_client import accepted_goal
+from vlpa_planning.ros_common import LATCHED
 
 
 @pytest.fixture
@@ -62,15 +65,18 @@ def mission_node(tmp_path, request):
     sys.stderr.write(log.read_text())  # shown with a failing case, as captured stderr
 
 
-def _send(node, client, on_feedback=None):
+def _send_goal(node, client, goal, on_feedback=None):
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     try:
-        handle, _lost = accepted_goal(executor, client,
-                                      PlanMission.Goal(instruction='fly over every barn'),
-                                      on_feedback=on_feedback)
+        return accepted_goal(executor, client, goal, on_feedback=on_feedback)
     finally:
         executor.remove_node(node)
+
+
+def _send(node, client, on_feedback=None):
+    handle, _lost = _send_goal(node, client, PlanMission.Goal(instruction='fly over every barn'),
+                               on_feedback)
     return handle
 
 
@@ -114,6 +120,47 @@ def test_the_whole_mission_deadline_cuts_a_stage_short_and_says_so(mission_node)
     assert result.error.code == ErrorCode.TIMEOUT and result.failed_stage == 'perception'
     assert 'mission_timeout_s' in result.error.message
     assert time.monotonic() - started < 1.9  # before the 2 s stage timeout
+
+
+def test_home_from_the_robots_gps_topic_reaches_the_mission_request(mission_node):
+    node, client, _process, _log = mission_node
+    fix = NavSatFix(latitude=42.8801, longitude=-85.4102, altitude=240.0)
+    fix.status.status = NavSatStatus.STATUS_FIX
+    gps = node.create_publisher(NavSatFix, 'home_fix', qos_profile_sensor_data)
+    requests = []
+    node.create_subscription(MissionRequest, 'mission_request', requests.append, LATCHED)
+    deadline = time.monotonic() + 10
+    while not gps.get_subscription_count() and time.monotonic() < deadline:
+        rclpy.spin_once(node, timeout_sec=0.1)
+    for _ in range(5):  # best effort: a few, as a GPS driver sends them
+        gps.publish(fix)
+        rclpy.spin_once(node, timeout_sec=0.05)
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    try:
+        handle, _ = accepted_goal(executor, client, PlanMission.Goal(
+            instruction='fly over every barn', home_source='topic'))
+        deadline = time.monotonic() + 10
+        while not requests and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.1)
+    finally:
+        executor.remove_node(node)
+    (request,) = requests
+    assert request.has_home and (request.home_lat, request.home_lon) == (42.8801, -85.4102)
+    assert not request.has_home_alt
+    cancel = handle.cancel_goal_async()
+    rclpy.spin_until_future_complete(node, cancel, timeout_sec=10.0)
+
+
+def test_home_from_a_vehicle_that_never_sent_one_is_not_ready(mission_node):
+    node, client, _process, _log = mission_node
+    handle, _ = _send_goal(node, client, PlanMission.Goal(instruction='fly over every barn',
+                                                          home_source='vehicle'))
+    future = handle.get_result_async()
+    rclpy.spin_until_future_complete(node, future, timeout_sec=10.0)
+    result = future.result().result
+    assert result.error.code == ErrorCode.NOT_READY and 'no home from the vehicle' in \
+        result.error.message
 
 
 def test_a_client_learns_within_seconds_that_the_server_died(mission_node, monkeypatch):

@@ -20,8 +20,8 @@ from rclpy.time import Time
 from rclpy.qos import qos_profile_sensor_data
 from rcl_interfaces.msg import ParameterDescriptor
 from sensor_msgs.msg import NavSatFix, NavSatStatus
-from vlpa_interfaces.msg import (ErrorCode, MissionOptions, MissionProgress, MissionStatus,
-                                 Route)
+from vlpa_interfaces.msg import (ErrorCode, HomePosition, MissionOptions, MissionProgress,
+                                 MissionStatus, Route)
 from vlpa_interfaces.srv import ClearMission, StartMission, UploadMission
 from vlpa_planning.conversions import error, path_to_latlon, returns_home
 from vlpa_planning.errors import PlanningError
@@ -126,6 +126,7 @@ class BridgeNode(Node):
         self._status_pub = self.create_publisher(MissionStatus, 'mission/status', LATCHED)
         self._progress_pub = self.create_publisher(MissionProgress, 'mission/progress', 10)
         self._fix_pub = self.create_publisher(NavSatFix, 'vehicle/fix', qos_profile_sensor_data)
+        self._home_pub = self.create_publisher(HomePosition, 'vehicle/home', LATCHED)
         self._link = self._open_link()
         vehicle = MutuallyExclusiveCallbackGroup()
         self._input = PipelineSubscription(self, Route, 'route/refined', self._on_route,
@@ -149,7 +150,8 @@ class BridgeNode(Node):
             signing_key_file=self.get_parameter('signing_key_file').value or None)
         try:
             link = MavlinkLink(config, on_link_state=self._on_link_state,
-                               on_progress=self._on_progress, on_position=self._on_position)
+                               on_progress=self._on_progress, on_position=self._on_position,
+                               on_home=self._on_home)
         except BridgeError as exc:
             self.get_logger().error(f'cannot open {url}: {exc.message}; files only')
             return None
@@ -410,6 +412,11 @@ class BridgeNode(Node):
                                         plan_file=last.plan_file,
                                         waypoints_file=last.waypoints_file), last.state, err,
                           hides=original)
+
+    def _on_home(self, lat: float, lon: float, alt_amsl_m: float) -> None:
+        msg = HomePosition(latitude=lat, longitude=lon, altitude_amsl_m=alt_amsl_m)
+        msg.header.stamp = self.get_clock().now().to_msg()
+        self._home_pub.publish(msg)
 
     def _on_progress(self, progress) -> None:
         """Vehicle seq -> waypoints row: ArduPilot's seq is the row, PX4's seq 0 is row 1."""

@@ -261,7 +261,8 @@ class MavlinkLink:
     def __init__(self, config: LinkConfig, *,
                  on_link_state: Callable[[LinkState], None] | None = None,
                  on_progress: Callable[[Progress], None] | None = None,
-                 on_position: Callable[[VehiclePosition], None] | None = None):
+                 on_position: Callable[[VehiclePosition], None] | None = None,
+                 on_home: Callable[[float, float, float], None] | None = None):
         if config.convention not in CONVENTIONS:
             raise BridgeError(BridgeCode.INVALID_INPUT,
                               f'convention must be one of {CONVENTIONS}, '
@@ -278,6 +279,7 @@ class MavlinkLink:
         self._on_link_state = on_link_state
         self._on_progress = on_progress
         self._on_position = on_position
+        self._on_home = on_home  # (lat, lon, altitude AMSL m) of each HOME_POSITION
         self._gps: GpsFix | None = None
         try:
             self._conn = mavutil.mavlink_connection(
@@ -422,6 +424,11 @@ class MavlinkLink:
             if self._target_system is not None and self._from_target(msg):
                 self._last_heartbeat = time.monotonic()
                 self._vehicle_type = msg.type
+                if self.state != LinkState.CONNECTED and self._on_home is not None:
+                    # Autopilots send HOME_POSITION when it changes or when asked.
+                    self._send(self._conn.mav.command_long_send, self._target_system,
+                               self._target_component, _mav.MAV_CMD_REQUEST_MESSAGE, 0,
+                               _mav.MAVLINK_MSG_ID_HOME_POSITION, 0, 0, 0, 0, 0, 0)
                 self._set_state(LinkState.CONNECTED)
             return
         if self._target_system is None or not self._from_target(msg):
@@ -434,6 +441,8 @@ class MavlinkLink:
                 self._progress('current', msg.seq)
         elif kind == 'MISSION_ITEM_REACHED':
             self._progress('reached', msg.seq)
+        elif kind == 'HOME_POSITION' and self._on_home is not None:
+            self._on_home(msg.latitude * 1e-7, msg.longitude * 1e-7, msg.altitude * 1e-3)
         elif kind == 'GPS_RAW_INT':
             self._gps = gps_fix(msg)
         elif kind == 'GLOBAL_POSITION_INT' and self._on_position is not None:

@@ -81,6 +81,7 @@ def cmd_demo(args) -> int:
     args.bounds = ','.join(str(v) for v in example['bounds'])
     args.instruction = example['instruction']
     args.home = None
+    args.home_source = ''
     return run_plan(args, _stop_event())
 
 
@@ -118,8 +119,13 @@ def _plan_args(parser: argparse.ArgumentParser, example: bool) -> None:
         parser.add_argument('--bounds', required=True, metavar='NW_LAT,NW_LON,SE_LAT,SE_LON',
                             help='WGS-84 corners of the tile, degrees')
         parser.add_argument('--instruction', required=True, help='what to fly, in words')
-        parser.add_argument('--home', metavar='LAT,LON',
-                            help='take-off point (default: 10 %% / 10 %% of the tile)')
+        parser.add_argument('--home', metavar='LAT,LON[,ALT_AMSL]',
+                            help='take-off point, with its altitude above sea level if known '
+                            '(default: 10 %% / 10 %% of the tile)')
+        parser.add_argument('--home-source', choices=('tile', 'given', 'vehicle', 'topic'),
+                            default='', help='where home comes from: the tile or --home '
+                            '(default), the vehicle\'s HOME_POSITION, or the NavSatFix topic '
+                            'home_fix of the mission node')
     parser.add_argument('--out', default='vlpa_out/demo' if example else None,
                         required=not example, help='folder for the mission files and pictures')
     parser.add_argument('--backend', help='pointing backend for a graph started for this call '

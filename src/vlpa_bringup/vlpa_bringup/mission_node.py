@@ -4,6 +4,7 @@ mission_request -> (pointing) scene -> (tsp) route/ordered -> (astar) route/refi
 -> (bridge) mission/status [-> mission/upload]. Every message carries the mission id, so missions
 running at once do not mix; the first stage that reports an error ends the mission with its code.
 """
+import math
 import os
 import threading
 import time
@@ -17,17 +18,19 @@ from rclpy.action import ActionServer, CancelResponse
 from rclpy.action.server import ServerGoalHandle
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
-from rclpy.qos import QoSProfile
+from rclpy.qos import QoSProfile, qos_profile_sensor_data
 from rcl_interfaces.msg import IntegerRange, ParameterDescriptor
 from vlpa_bridge.errors import BridgeError
 from vlpa_bridge.output_roots import default_roots, resolve_output_dir
+from sensor_msgs.msg import NavSatFix
 from vlpa_interfaces.action import PlanMission
-from vlpa_interfaces.msg import (ActiveMissions, ErrorCode, MissionRequest, MissionStatus, Route,
-                                 Scene)
+from vlpa_interfaces.msg import (ActiveMissions, ErrorCode, HomePosition, MissionRequest,
+                                 MissionStatus, Route, Scene)
 from vlpa_interfaces.srv import UploadMission
 from vlpa_planning.conversions import error
 from vlpa_planning.ros_common import LATCHED, spin
 
+from vlpa_bringup.home_source import Home, HomeError, resolve_home
 from vlpa_bringup.report import write_route_picture, write_summary
 
 
@@ -87,6 +90,12 @@ class MissionNode(Node):
                                      LATCHED, callback_group=self._group)
         self._upload = self.create_client(UploadMission, 'mission/upload',
                                           callback_group=self._group)
+        self._vehicle_home = self._fix = None  # the latest of each, for home_source
+        self.create_subscription(HomePosition, 'vehicle/home',
+                                 lambda msg: setattr(self, '_vehicle_home', msg), LATCHED,
+                                 callback_group=self._group)
+        self.create_subscription(NavSatFix, 'home_fix', lambda msg: setattr(self, '_fix', msg),
+                                 qos_profile_sensor_data, callback_group=self._group)
         self._slots = 0  # goals executing, at most max_missions
         self._queue: deque[ServerGoalHandle] = deque()  # accepted goals waiting for a slot
         self._unslotted: dict[bytes, ErrorCode] = {}  # goal id -> why it ends without a slot
@@ -251,9 +260,12 @@ class MissionNode(Node):
             output_dir = resolve_output_dir(goal.output_dir,
                                             self.get_parameter('output_roots').value,
                                             run.mission_id)
+            home = resolve_home(goal, self._vehicle_home, self._fix)
         except BridgeError as exc:
             return self._finish(run, result, 'mission', error(exc.code, exc.message))
-        self._request_pub.publish(self._request(run.mission_id, goal, output_dir))
+        except HomeError as exc:
+            return self._finish(run, result, 'perception', error(exc.code, exc.message))
+        self._request_pub.publish(self._request(run.mission_id, goal, output_dir, home))
         self.get_logger().info(f'mission {run.mission_id}: planning "{goal.instruction[:60]}"')
         stage_timeout = self.get_parameter('stage_timeout_s').value
         mission_timeout = self.get_parameter('mission_timeout_s').value
@@ -298,11 +310,13 @@ class MissionNode(Node):
         self._feedback(run, 'done', 1.0, 'mission planned')
         return self._finish(run, result, '', error())
 
-    def _request(self, mission_id: str, goal, output_dir: str) -> MissionRequest:
+    def _request(self, mission_id: str, goal, output_dir: str, home: Home) -> MissionRequest:
         return MissionRequest(
             mission_id=mission_id, instruction=goal.instruction, image=goal.image,
-            image_path=goal.image_path, georef=goal.georef, has_home=goal.has_home,
-            home_lat=goal.home_lat, home_lon=goal.home_lon,
+            image_path=goal.image_path, georef=goal.georef, has_home=home.has_home,
+            home_lat=home.lat, home_lon=home.lon,
+            has_home_alt=math.isfinite(home.alt_amsl_m),
+            home_alt_amsl_m=home.alt_amsl_m if math.isfinite(home.alt_amsl_m) else 0.0,
             override_options=goal.override_options, options=goal.options,
             output_dir=output_dir)
 

@@ -47,9 +47,13 @@ def build_goal(args) -> PlanMission.Goal:
         georef=GeoReference(nw_lat=nw_lat, nw_lon=nw_lon, se_lat=se_lat, se_lon=se_lon,
                             width_px=image.shape[1], height_px=image.shape[0]),
         output_dir=os.path.abspath(args.out), upload=bool(args.connection or args.upload))
+    goal.home_source = args.home_source
     if args.home:
         goal.has_home = True
-        goal.home_lat, goal.home_lon = _floats(args.home, 2, '--home')
+        values = _floats(args.home, 3 if args.home.count(',') == 2 else 2, '--home')
+        goal.home_lat, goal.home_lon = values[:2]
+        if len(values) == 3:
+            goal.has_home_alt, goal.home_alt_amsl_m = True, values[2]
     return goal
 
 

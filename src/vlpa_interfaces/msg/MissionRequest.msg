@@ -8,6 +8,8 @@ GeoReference georef          # tile geo-reference
 bool has_home                # false: home defaults to (10 %, 10 %) of the tile, as in the paper
 float64 home_lat             # WGS-84 degrees, when has_home
 float64 home_lon             # WGS-84 degrees, when has_home
+bool has_home_alt            # true: home_alt_amsl_m is known (AMSL altitudes need it)
+float64 home_alt_amsl_m      # home altitude above mean sea level, metres, when has_home_alt
 bool override_options        # true: use `options` instead of what the instruction says
 MissionOptions options
 string output_dir            # where the bridge writes this mission's files; empty: its default

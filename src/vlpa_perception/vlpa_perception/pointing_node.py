@@ -269,7 +269,7 @@ class PointingNode(Node):
         else:
             home_lat, home_lon = georef.pixel_to_latlon(*default_home_pixel(georef))
         scene.home.latitude, scene.home.longitude = home_lat, home_lon
-        scene.home.altitude = math.nan  # unknown: a request carries no home altitude
+        scene.home.altitude = request.home_alt_amsl_m if request.has_home_alt else math.nan
         scene.home.header = scene.header
 
 
