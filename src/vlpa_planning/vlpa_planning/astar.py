@@ -10,6 +10,13 @@ Dijkstra's.
 Line of sight is exact on closed cells: a segment is clear when no occupied cell (boundary
 included) is touched; this is what A* steps satisfy too, so shortening keeps paths valid.
 
+For many points, `neighbour_distances` searches only between each point and its k nearest:
+straight where clear, else one Dijkstra per point bounded to BOUND_FACTOR times the longest
+straight length it needs (A* past that). With points spread over the map each such search
+covers about BOUND_FACTOR^2 * k / N of the grid, so all of them together settle O(k * cells)
+cells whatever N (one near-full grid per point for `distance_matrix`: O(N * cells)); memory is
+the per-cell workspaces plus O(N * k).
+
 Compiled with numba (pinned numba==0.68.1): the search runs on a flat grid with a blocked border
 (no bounds checks) and a bucket queue (Dial: O(1) push, pop and decrease-key), with
 workspaces kept between calls and validated by an epoch stamp (nothing is cleared per call).
@@ -22,12 +29,16 @@ from dataclasses import dataclass
 
 import numba
 import numpy as np
+from scipy import ndimage
+from scipy.spatial import cKDTree
 
 from vlpa_planning.grid import ObstacleGrid
 
 _EPS = 1e-9
 PAIRWISE_MAX_BLOCKED = 4
 STEP_UNITS = 1000
+NO_LIMIT = np.iinfo(np.int64).max // 4
+BOUND_FACTOR = 2.0
 
 
 @numba.njit(cache=True)
@@ -40,10 +51,11 @@ def _heuristic(r, c, gr, gc, sx, sy, sd):
 
 @numba.njit(cache=True)
 def _search(free, width, start, goals, sx, sy, sd, use_heuristic, g, parent, stamp, closed,
-            goal_stamp, epoch, head, pool_node, pool_next, pool_g):
-    """Shortest paths (integer step costs sx, sy, sd) from `start` until every goal is settled;
+            goal_stamp, epoch, head, pool_node, pool_next, pool_g, limit, settled):
+    """Shortest paths (integer step costs sx, sy, sd) from `start` until every goal is settled,
+    or until the least queue key exceeds `limit` (then every goal left costs more than it);
     indices are flat in the padded grid (`free`: uint8, one blocked cell of border all round,
-    `width` cells a row).
+    `width` cells a row). Adds the number of cells settled to settled[0].
 
     With `use_heuristic` (one goal) this is A*, else Dijkstra. The queue is a circular bucket
     queue (Dial) over head.size buckets, a power of two above twice the diagonal step, so
@@ -95,7 +107,10 @@ def _search(free, width, start, goals, sx, sy, sd, use_heuristic, g, parent, sta
         live -= 1
         if closed[node] == epoch or gn != g[node]:
             continue
+        if cur > limit:
+            break
         closed[node] = epoch
+        settled[0] += 1
         if goal_stamp[node] == epoch:
             remaining -= 1
         r = node // width
@@ -179,6 +194,15 @@ def _segment_clear(occ, u0, v0, u1, v1):
             if occ[r, c]:
                 return False
     return True
+
+
+@numba.njit(cache=True)
+def _segments_clear(occ, u0, v0, u1, v1):
+    """`_segment_clear` for each segment of the arrays."""
+    out = np.empty(u0.size, np.bool_)
+    for i in range(u0.size):
+        out[i] = _segment_clear(occ, u0[i], v0[i], u1[i], v1[i])
+    return out
 
 
 @numba.njit(cache=True)
@@ -287,6 +311,8 @@ class GridSearch:
         self._pool_for(min(n, 1 << 16))
         self._matrix_key = None
         self._matrix = None
+        self._labels = None
+        self._settled = np.zeros(1, np.int64)
 
     def _pool_for(self, capacity: int) -> None:
         self._pool_node = np.empty(capacity, np.int32)
@@ -297,15 +323,21 @@ class GridSearch:
         row, col = self.grid.cell_of(p[0], p[1])
         return (row + 1) * self._width + col + 1
 
-    def _run(self, start: int, goals: np.ndarray, use_heuristic: bool) -> np.ndarray:
-        """Integer costs (step_units) to each goal, -1 where unreachable."""
+    @property
+    def cells_settled(self) -> int:
+        """Cells settled by all searches of this instance so far (a count of their work)."""
+        return int(self._settled[0])
+
+    def _run(self, start: int, goals: np.ndarray, use_heuristic: bool,
+             limit: int = NO_LIMIT) -> np.ndarray:
+        """Integer costs (step_units) to each goal, -1 where unreachable or past `limit`."""
         sx, sy, sd = self.step_units
         while True:
             self._epoch += 1
             costs = _search(self._free, self._width, start, goals, sx, sy, sd, use_heuristic,
                             self._g, self._parent, self._stamp, self._closed,
                             self._goal_stamp, self._epoch, self._head, self._pool_node,
-                            self._pool_next, self._pool_g)
+                            self._pool_next, self._pool_g, limit, self._settled)
             if costs is not None:
                 return costs
             self._pool_for(4 * self._pool_node.size)
@@ -376,9 +408,7 @@ class GridSearch:
         """Ground lengths of collision-free paths from one point to many (inf if unreachable).
 
         Straight length where the segment is clear; otherwise the (shortened) shortest grid
-        path: one A* per blocked target when there are at most PAIRWISE_MAX_BLOCKED of them (A*
-        expands far fewer cells on open maps), else one Dijkstra from the source that stops
-        once every blocked target is settled.
+        path (`_grid_lengths`, unbounded).
         """
         out = np.empty(len(targets_px))
         blocked = []
@@ -387,31 +417,85 @@ class GridSearch:
                 out[i] = self.grid.ground_distance(source_px, t)
             else:
                 blocked.append(i)
-        if not blocked:
-            return out
-        cell = self.grid.cell_px
-        mx, my = self.grid.metres_per_px
-        su, sv = source_px[0] / cell, source_px[1] / cell
-        start = self._flat(source_px)
-        goals = np.array([self._flat(targets_px[i]) for i in blocked], np.int64)
-        ends = np.asarray([targets_px[i] for i in blocked], np.float64) / cell
-        if len(blocked) <= PAIRWISE_MAX_BLOCKED:
-            searches = [(goals[k:k + 1], ends[k:k + 1], True) for k in range(len(blocked))]
-        else:
-            searches = [(goals, ends, False)]
-        lengths = np.empty(len(blocked))
-        done = 0
-        for goal_set, end_set, use_heuristic in searches:
-            reached = self._run(start, goal_set, use_heuristic) >= 0
-            part = np.full(reached.size, np.inf)
-            if reached.any():
-                part[reached] = _tree_lengths(
-                    self._occ, self._parent, goal_set[reached], self._width, su, sv,
-                    end_set[reached, 0], end_set[reached, 1], smooth, cell * mx, cell * my)
-            lengths[done:done + reached.size] = part
-            done += reached.size
-        out[blocked] = lengths
+        if blocked:
+            out[blocked] = self._grid_lengths(source_px, [targets_px[i] for i in blocked],
+                                              smooth, NO_LIMIT)
         return out
+
+    def _grid_lengths(self, source_px, ends_px, smooth: bool, limit: int) -> np.ndarray:
+        """Lengths of the (shortened) shortest grid paths from one point to each end, inf when
+        there is none: one A* per end when at most PAIRWISE_MAX_BLOCKED (A* expands far fewer
+        cells on open maps), else one Dijkstra that stops once every end is settled or its
+        costs pass `limit` (step units); an end left past the limit gets its own A*."""
+        cell = self.grid.cell_px
+        start = self._flat(source_px)
+        goals = np.array([self._flat(p) for p in ends_px], np.int64)
+        ends = np.asarray(ends_px, np.float64).reshape(-1, 2) / cell
+        if goals.size > PAIRWISE_MAX_BLOCKED:
+            out = self._tree_lengths_to(source_px, start, goals, ends, False, limit, smooth)
+            pairwise = np.flatnonzero(np.isinf(out)) if limit < NO_LIMIT else []
+        else:
+            out = np.empty(goals.size)
+            pairwise = range(goals.size)
+        for k in pairwise:
+            out[k] = self._tree_lengths_to(source_px, start, goals[k:k + 1], ends[k:k + 1],
+                                           True, NO_LIMIT, smooth)[0]
+        return out
+
+    def _tree_lengths_to(self, source_px, start, goals, ends, use_heuristic, limit, smooth):
+        reached = self._run(start, goals, use_heuristic, limit) >= 0
+        out = np.full(goals.size, np.inf)
+        if reached.any():
+            cell = self.grid.cell_px
+            mx, my = self.grid.metres_per_px
+            out[reached] = _tree_lengths(self._occ, self._parent, goals[reached], self._width,
+                                         source_px[0] / cell, source_px[1] / cell,
+                                         ends[reached, 0], ends[reached, 1], smooth,
+                                         cell * mx, cell * my)
+        return out
+
+    def components_of(self, points_px) -> np.ndarray:
+        """Label of the connected free region holding each pixel point on the map (0 where its
+        cell is occupied). Diagonal steps never cut corners, so two free cells are connected
+        exactly when a chain of edge-sharing free cells joins them."""
+        if self._labels is None:
+            self._labels = ndimage.label(~self._occ)[0]
+        pts = np.asarray(points_px, np.float64).reshape(-1, 2)
+        cells = np.floor(pts / self.grid.cell_px).astype(np.int64)
+        return self._labels[cells[:, 1], cells[:, 0]]
+
+    def neighbour_distances(self, points_px, k: int, smooth: bool = True):
+        """Collision-free path lengths between each point and its k nearest (by ground
+        distance): (pairs, lengths), pairs an (E, 2) array of point indices i < j, E <= N * k.
+
+        Straight where the segment is clear, inf between unconnected free regions; the blocked
+        pairs of each lower index share one search (`_grid_lengths`), bounded to BOUND_FACTOR
+        times their longest straight length. Points must lie on free cells of the map.
+        """
+        pts = np.asarray(points_px, np.float64).reshape(-1, 2)
+        n = len(pts)
+        if n < 2:
+            return np.empty((0, 2), np.int64), np.empty(0)
+        ground = pts * np.asarray(self.grid.metres_per_px)
+        _, near = cKDTree(ground).query(ground, min(k, n - 1) + 1)
+        pairs = np.sort(np.column_stack([np.repeat(np.arange(n), near.shape[1]),
+                                         near.reshape(-1)]), axis=1)
+        pairs = np.unique(pairs[pairs[:, 0] != pairs[:, 1]], axis=0)
+        a, b = pairs.T
+        lengths = np.hypot(*(ground[b] - ground[a]).T)
+        comp = self.components_of(pts)
+        joined = comp[a] == comp[b]
+        lengths[~joined] = np.inf
+        uv = pts / self.grid.cell_px
+        blocked = np.flatnonzero(joined & ~_segments_clear(self._occ, uv[a, 0], uv[a, 1],
+                                                           uv[b, 0], uv[b, 1]))
+        unit = min(self._steps[:2]) / STEP_UNITS
+        for group in np.split(blocked, np.flatnonzero(np.diff(a[blocked])) + 1):
+            if group.size:
+                limit = int(BOUND_FACTOR * lengths[group].max() / unit) + 2 * self.step_units[2]
+                lengths[group] = self._grid_lengths(pts[a[group[0]]], pts[b[group]], smooth,
+                                                    limit)
+        return pairs, lengths
 
     def distance_matrix(self, points, smooth: bool = True) -> np.ndarray:
         """Symmetric matrix of collision-free path lengths between pixel points (inf when

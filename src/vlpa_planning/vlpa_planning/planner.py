@@ -25,6 +25,10 @@ from vlpa_planning.grid import ObstacleGrid
 
 Point = tuple[float, float]
 
+DENSE_MAX_WORK = 1_000_000
+NEIGHBOURS = 12
+REORDER_RISE = 0.005
+
 _searches: 'weakref.WeakKeyDictionary[ObstacleGrid, dict]' = weakref.WeakKeyDictionary()
 _searches_lock = threading.Lock()
 
@@ -167,17 +171,64 @@ def _prepare(home, targets, grid: ObstacleGrid, tolerance: Optional[float],
 def distance_matrix(search: GridSearch, points: Sequence[Point], smooth: bool = True):
     """Symmetric matrix of collision-free path lengths between points (inf when unreachable):
     straight where the segment is clear, else the shortened shortest grid path (read-only;
-    see `GridSearch.distance_matrix`)."""
+    see `GridSearch.distance_matrix`). One grid search per point; ordering many points uses
+    `estimate_distances`."""
     return search.distance_matrix(points, smooth)
+
+
+def estimate_distances(search: GridSearch, points: Sequence[Point], smooth: bool = True,
+                       neighbours: Optional[int] = NEIGHBOURS):
+    """(matrix, exact) for ordering: `distance_matrix` (exact everywhere) when `neighbours` is
+    None or the points times the grid's cells are at most DENSE_MAX_WORK (its cost, well
+    under a second); else the path lengths between each point and its `neighbours` nearest
+    (`GridSearch.neighbour_distances`) where `exact`, elsewhere the straight length, a lower
+    bound (inf between unconnected free regions). Points must lie on free cells."""
+    if neighbours is None or len(points) * search.grid.occupied.size <= DENSE_MAX_WORK:
+        dist = distance_matrix(search, points, smooth)
+        return dist, np.ones(dist.shape, bool)
+    pts = np.asarray(points, np.float64)
+    ground = pts * np.asarray(search.grid.metres_per_px)
+    dist = np.sqrt(((ground[:, None, :] - ground[None, :, :]) ** 2).sum(-1))
+    comp = search.components_of(pts)
+    dist[comp[:, None] != comp[None, :]] = np.inf
+    pairs, lengths = search.neighbour_distances(pts, neighbours, smooth)
+    a, b = pairs.T
+    exact = np.eye(len(pts), dtype=bool)
+    dist[a, b] = dist[b, a] = lengths
+    exact[a, b] = exact[b, a] = True
+    return dist, exact
+
+
+def _route_nodes(order, closed: bool) -> list[int]:
+    return [0] + [i + 1 for i in order] + ([0] if closed else [])
+
+
+def _correct_legs(search: GridSearch, points, dist, exact, nodes, smooth: bool) -> float:
+    """Replaces the lower bounds on the route's legs by their path lengths (as refinement
+    flies them); returns how much longer the route became."""
+    rise = 0.0
+    for a, b in zip(nodes, nodes[1:]):
+        if not exact[a, b]:
+            leg = search.astar(points[a], points[b], smooth)
+            length = math.inf if leg is None else leg.length
+            rise += length - dist[a, b]
+            dist[a, b] = dist[b, a] = length
+            exact[a, b] = exact[b, a] = True
+    return rise
 
 
 def order_targets(home_px, targets_px, grid: ObstacleGrid, closed: bool,
                   time_budget_s: float = 0.3, goal_tolerance: Optional[float] = None,
-                  method: str = 'auto', smooth: bool = True) -> OrderResult:
+                  method: str = 'auto', smooth: bool = True,
+                  neighbours: Optional[int] = NEIGHBOURS) -> OrderResult:
     """Visiting order of the targets from home (closed: back to home) on obstacle-aware lengths.
 
     method: see `tsp.solve` ('auto' is exact up to tsp.EXACT_MAX_TARGETS targets, then the
-    reproducible ILS); time_budget_s caps the heuristic search.
+    reproducible ILS); time_budget_s caps each heuristic search. The lengths are
+    `estimate_distances` with `neighbours` (None: exact between all pairs, one grid search per
+    point). Where they hold lower bounds, those on the order's legs are replaced by path
+    lengths, and when that makes the route more than REORDER_RISE longer it is ordered once
+    more on the corrected lengths. The leg lengths returned are path lengths either way.
     """
     warnings: list = []
     if len(targets_px) == 0:
@@ -186,17 +237,28 @@ def order_targets(home_px, targets_px, grid: ObstacleGrid, closed: bool,
         home, pts = _prepare(home_px, targets_px, grid, goal_tolerance, warnings)
     except _Failure as f:
         return OrderResult(f.code, f.message, warnings=tuple(warnings))
-    dist = distance_matrix(search_for(grid), [home] + pts, smooth)
+    search = search_for(grid)
+    stops = [home] + pts
+    dist, exact = estimate_distances(search, stops, smooth, neighbours)
     unreachable = [i for i in range(len(pts)) if not math.isfinite(dist[0, i + 1])]
     if unreachable:
         return OrderResult(PlanningCode.NO_VALID_PATH,
                            f'no collision-free path from home to target(s) {unreachable}',
                            targets_px=tuple(pts), warnings=tuple(warnings))
     result = tsp.solve(dist, closed, method, time_budget_s)
-    if result.capped:
+    capped = result.capped
+    if not exact.all():
+        rise = _correct_legs(search, stops, dist, exact, _route_nodes(result.order, closed),
+                             smooth)
+        if rise > REORDER_RISE * result.cost:
+            result = tsp.solve(dist, closed, method, time_budget_s)
+            capped |= result.capped
+            _correct_legs(search, stops, dist, exact, _route_nodes(result.order, closed),
+                          smooth)
+    if capped:
         warnings.append(f'TSP search stopped by the {time_budget_s} s budget; the order may '
                         'vary with machine load')
-    nodes = [0] + [i + 1 for i in result.order] + ([0] if closed else [])
+    nodes = _route_nodes(result.order, closed)
     legs = tuple(float(dist[a, b]) for a, b in zip(nodes, nodes[1:]))
     return OrderResult(PlanningCode.SUCCESS,
                        f'{len(pts)} targets ordered ({result.method}, '
@@ -276,10 +338,11 @@ def orbit_conflicts(grid: ObstacleGrid, centres_px, radius: float) -> list[int]:
 
 def plan_route(home_px, targets_px, grid: ObstacleGrid, closed: bool, smooth: bool = True,
                time_budget_s: float = 0.3, goal_tolerance: Optional[float] = None,
-               method: str = 'auto') -> RouteResult:
+               method: str = 'auto',
+               neighbours: Optional[int] = NEIGHBOURS) -> RouteResult:
     """order_targets then refine_route; targets_px in the answer are in visiting order."""
     order = order_targets(home_px, targets_px, grid, closed, time_budget_s, goal_tolerance,
-                          method, smooth)
+                          method, smooth, neighbours)
     if order.code != PlanningCode.SUCCESS:
         return RouteResult(order.code, order.message, targets_px=order.targets_px,
                            warnings=order.warnings)
@@ -295,11 +358,12 @@ def warm_up() -> None:
     """Load (or, on a new machine, compile: ~10-20 s once, then cached) every numba kernel, so
     a node's first request is not the one that pays. Call once at node start.
 
-    Runs every solver path (exact and ILS, open and closed, straight and A* legs) on a small
-    map and raises PlanningError(UNKNOWN) if one of them does not succeed."""
+    Runs every solver path (exact and ILS, open and closed, straight and A* legs, the sparse
+    distances) on a small map and raises PlanningError(UNKNOWN) if one of them does not succeed."""
     grid = ObstacleGrid.from_obstacles(40, 40, 1.0, discs=[(20.0, 20.0, 5.0)])
     ring = [(20.0 + 15.0 * math.cos(a), 20.0 + 15.0 * math.sin(a))
             for a in np.linspace(0.0, 2.0 * math.pi, tsp.EXACT_MAX_TARGETS + 2, endpoint=False)]
+    search_for(grid).neighbour_distances([(2.0, 2.0)] + ring, 4)
     for n, method in ((3, 'exact'), (len(ring), 'ils')):
         for closed in (True, False):
             result = plan_route((2.0, 2.0), ring[:n], grid, closed)
