@@ -64,16 +64,10 @@ def _start(module: str, namespace: str, log: Path, params=()) -> subprocess.Pope
                                 stderr=subprocess.STDOUT, env=env)
 
 
-@pytest.fixture(scope='module')
-def nodes(tmp_path_factory):
-    warm_up()  # compiles the kernels into numba's cache once, if needed, for both nodes
-    namespace = f'/plan_t{uuid.uuid4().hex[:8]}'
-    logs = tmp_path_factory.mktemp('nodes')
-    procs = {name: _start(f'vlpa_planning.{name}_node', namespace, logs / f'{name}.log')
-             for name in ('tsp', 'astar')}
-    rclpy.init()
-    node = rclpy.create_node('planning_test_client', namespace=namespace)
-    # The nodes create their services after warming up, so both served means both ready.
+def _wait_ready(node, procs: dict, logs: Path) -> None:
+    """Until both nodes serve (they create their services after warming up): a scene
+    published before a node started would be latched history, which it works on only for
+    missions in flight (and no mission node runs here)."""
     clients = [node.create_client(OrderWaypoints, 'order_waypoints'),
                node.create_client(GetPlan, 'plan_path')]
     deadline = time.monotonic() + STARTUP_S
@@ -85,6 +79,18 @@ def nodes(tmp_path_factory):
         rclpy.spin_once(node, timeout_sec=0.2)
     for client in clients:
         node.destroy_client(client)
+
+
+@pytest.fixture(scope='module')
+def nodes(tmp_path_factory):
+    warm_up()  # compiles the kernels into numba's cache once, if needed, for both nodes
+    namespace = f'/plan_t{uuid.uuid4().hex[:8]}'
+    logs = tmp_path_factory.mktemp('nodes')
+    procs = {name: _start(f'vlpa_planning.{name}_node', namespace, logs / f'{name}.log')
+             for name in ('tsp', 'astar')}
+    rclpy.init()
+    node = rclpy.create_node('planning_test_client', namespace=namespace)
+    _wait_ready(node, procs, logs)
     scene_pub = node.create_publisher(Scene, 'scene', LATCHED)
     yield node, scene_pub, procs, logs
     node.destroy_node()
@@ -375,15 +381,17 @@ def open_tour_nodes(nodes, tmp_path_factory):
     node, _scene_pub, _procs, _logs = nodes
     namespace = f'/open_t{uuid.uuid4().hex[:8]}'
     logs = tmp_path_factory.mktemp('open_nodes')
-    procs = [_start('vlpa_planning.tsp_node', namespace, logs / 'tsp.log', ['tour:=open']),
-             _start('vlpa_planning.astar_node', namespace, logs / 'astar.log')]
+    procs = {'tsp': _start('vlpa_planning.tsp_node', namespace, logs / 'tsp.log',
+                           ['tour:=open']),
+             'astar': _start('vlpa_planning.astar_node', namespace, logs / 'astar.log')}
     client = rclpy.create_node('open_tour_client', namespace=namespace)
+    _wait_ready(client, procs, logs)
     scene_pub = client.create_publisher(Scene, 'scene', LATCHED)
     yield client, scene_pub, procs, logs
     client.destroy_node()
-    for proc in procs:
+    for proc in procs.values():
         proc.send_signal(signal.SIGINT)
-    for proc in procs:
+    for proc in procs.values():
         try:
             proc.wait(timeout=10)
         except subprocess.TimeoutExpired:
