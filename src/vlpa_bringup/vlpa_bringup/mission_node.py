@@ -36,6 +36,7 @@ from vlpa_bringup.report import write_route_picture, write_summary
 
 # Each running goal holds one executor thread while it waits; the rest serve the subscriptions.
 MAX_MISSIONS = 6
+_CANCELED_IN_QUEUE = 'canceled while queued'
 # (topic key, stage name, progress once that stage has answered)
 STAGES = (('scene', 'perception', 0.3), ('ordered', 'ordering', 0.5),
           ('refined', 'refinement', 0.7), ('status', 'mission', 0.85))
@@ -129,7 +130,7 @@ class MissionNode(Node):
         self._queue_feedback()
 
     def _on_cancel(self, goal_handle: ServerGoalHandle) -> CancelResponse:
-        if self._end_queued([goal_handle], error(ErrorCode.CANCELED, 'canceled while queued')):
+        if self._end_queued([goal_handle], error(ErrorCode.CANCELED, _CANCELED_IN_QUEUE)):
             self._queue_feedback()
         return CancelResponse.ACCEPT
 
@@ -165,7 +166,7 @@ class MissionNode(Node):
     def _end_unslotted(self, goal_handle: ServerGoalHandle, why: ErrorCode):
         """A goal refused for a full queue, canceled while queued or queued at shutdown ends
         with its reason."""
-        if why.message == 'canceled while queued':
+        if why.message == _CANCELED_IN_QUEUE:
             deadline = time.monotonic() + 2.0  # the cancel is taken once its callback returns
             while not goal_handle.is_cancel_requested and time.monotonic() < deadline:
                 time.sleep(0.01)
