@@ -198,9 +198,12 @@ def assert_vehicle_holds_the_files(received: list[dict], status: MissionStatus, 
         assert (w.command, w.frame, w.autocontinue) == \
             (theirs['command'], theirs['frame'], theirs['autocontinue'])
         assert abs(w.x - theirs['x'] / 1e7) <= 1e-7 and abs(w.y - theirs['y'] / 1e7) <= 1e-7
-        assert all(same_float32(a, theirs[b]) for a, b in
-                   ((w.param1, 'param1'), (w.param2, 'param2'), (w.param3, 'param3'),
-                    (w.param4, 'param4'), (w.z, 'z')))
+        # ArduPilot stores no param2-4 of these: the file keeps QGC's NaN yaw, the wire sends 0
+        unstored = offset and theirs['command'] in (16, 21, 22)
+        pairs = ((w.param1, 'param1'), (w.z, 'z')) if unstored else \
+            ((w.param1, 'param1'), (w.param2, 'param2'), (w.param3, 'param3'),
+             (w.param4, 'param4'), (w.z, 'z'))
+        assert all(same_float32(a, theirs[b]) for a, b in pairs)
 
 
 def test_a_refined_route_becomes_files_and_nothing_is_uploaded(px4):

@@ -29,8 +29,53 @@ def test_ardupilot_convention_puts_home_at_seq_0(mission):
     assert (home.seq, home.frame, home.command) == (0, 0, 16)
     assert (home.x, home.y, home.z) == (round(HOME[0] * 1e7), round(HOME[1] * 1e7), 259.26)
     assert [w.seq for w in px4] == list(range(len(px4)))
-    assert [w[1:] for w in ardupilot[1:]] == [w[1:] for w in px4]
+    for ours, theirs in zip(ardupilot[1:], px4):
+        assert (ours.frame, ours.command, ours.x, ours.y, ours.z) == \
+            (theirs.frame, theirs.command, theirs.x, theirs.y, theirs.z)
     assert all(isinstance(w.x, int) and isinstance(w.y, int) for w in px4)
+    # PX4 keeps the heading with a NaN yaw; ArduPilot Copter stores no yaw: it goes as 0
+    takeoff_px4, takeoff_ardupilot = px4[0], ardupilot[1]
+    assert math.isnan(takeoff_px4.param4) and takeoff_ardupilot.param4 == 0.0
+
+
+def _ardupilot_readback(sent):
+    """What ArduPilot reads back of `sent` (AP_Mission, see vlpa_bridge.wire): altitudes in
+    whole centimetres, frames with the _INT suffix, no param2-4 where it stores none, its own
+    home at seq 0."""
+    int_frame = {0: 5, 3: 6, 10: 11}
+    got = []
+    for w in sent:
+        w = w._replace(z=round(w.z * 100) / 100, frame=int_frame.get(w.frame, w.frame))
+        if w.command in (16, 21, 22):
+            w = w._replace(param2=0.0, param3=0.0, param4=0.0)
+        got.append(w)
+    got[0] = got[0]._replace(z=263.0)
+    return got
+
+
+def test_an_ardupilot_readback_matches_within_what_it_stores_and_not_beyond(route):
+    mission = build_mission(HOME, route, [5, 25], MissionOptions(
+        altitude_m=60.123, home_alt_amsl_m=259.26, fly_around=True, orbit_radius_m=27.6,
+        orbit_turns=1.0))
+    sent = to_wire(mission, 'ardupilot')
+    loiter = next(w for w in sent if w.command == 18)
+    assert (loiter.param1, loiter.param3) == (1.0, 28.0), 'whole turns and metres, as stored'
+    got = _ardupilot_readback(sent)
+    assert compare_wire(sent, got, 'ardupilot') is None
+    assert compare_wire(to_wire(mission, 'px4'), got[1:], 'px4') is not None  # PX4 stays exact
+    higher = list(got)
+    higher[3] = higher[3]._replace(z=higher[3].z + 0.02)
+    assert 'z sent' in compare_wire(sent, higher, 'ardupilot')
+    other_loiter = [w._replace(param3=30.0) if w.command == 18 else w for w in got]
+    assert 'param3' in compare_wire(sent, other_loiter, 'ardupilot')
+
+
+def test_an_orbit_ardupilot_cannot_store_is_refused(route):
+    mission = build_mission(HOME, route, [5], MissionOptions(
+        altitude_m=60.0, fly_around=True, orbit_radius_m=300.0, home_alt_amsl_m=259.26))
+    with pytest.raises(BridgeError) as caught:
+        to_wire(mission, 'ardupilot')
+    assert caught.value.code == BridgeCode.INVALID_MISSION and '255 m' in caught.value.message
 
 
 def test_unknown_convention_is_refused(mission):
@@ -66,7 +111,6 @@ def test_readback_count_and_ardupilot_home(mission):
     moved_home = [sent[0]._replace(x=sent[0].x + 100, z=0.0)] + sent[1:]
     assert compare_wire(sent, moved_home, 'ardupilot') is None
     assert compare_wire(sent, moved_home, 'px4') is not None
-    assert math.isnan(sent[1].param4)
 
 
 class LossyRelay:

@@ -3,6 +3,15 @@
 Pure data (no I/O): lat/lon as degrees x 1e7 integers, params and altitude as float32 on the
 wire. Two conventions: 'ardupilot' sends home as seq 0 and the mission items from seq 1; 'px4'
 sends the items from seq 0.
+
+ArduPilot keeps less than the wire carries (AP_Mission's mavlink_int_to_mission_cmd and
+mission_cmd_to_mavlink_int, https://github.com/ArduPilot/ardupilot/blob/master/libraries/
+AP_Mission/AP_Mission.cpp; https://ardupilot.org/copter/docs/mission-command-list.html):
+altitudes in whole centimetres; no param2-4 of NAV_WAYPOINT, NAV_TAKEOFF and NAV_LAND on Copter
+(yaw is not supported there; they read back 0); LOITER_TURNS' turns and radius packed as whole
+numbers into one 16-bit field (radius <= 255 m); frames read back with or without the _INT
+suffix. So under that convention the items go out as ArduPilot stores them (whole turns and
+metres, 0 for unsupported params), and the readback is compared within what it keeps.
 """
 
 from __future__ import annotations
@@ -12,9 +21,19 @@ import struct
 from typing import NamedTuple
 
 from .errors import BridgeCode, BridgeError
-from .mission import MAV_CMD_NAV_WAYPOINT, MAV_FRAME_GLOBAL, Mission, MissionItem
+from .mission import (MAV_CMD_NAV_LAND, MAV_CMD_NAV_LOITER_TURNS, MAV_CMD_NAV_TAKEOFF,
+                      MAV_CMD_NAV_WAYPOINT, MAV_FRAME_GLOBAL, MAV_FRAME_GLOBAL_INT,
+                      MAV_FRAME_GLOBAL_RELATIVE_ALT, MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+                      MAV_FRAME_GLOBAL_TERRAIN_ALT, MAV_FRAME_GLOBAL_TERRAIN_ALT_INT, Mission,
+                      MissionItem)
 
 CONVENTIONS = ('ardupilot', 'px4')
+_ARDUPILOT_NO_P2_P4 = (MAV_CMD_NAV_WAYPOINT, MAV_CMD_NAV_TAKEOFF, MAV_CMD_NAV_LAND)
+_ARDUPILOT_MAX_LOITER_RADIUS_M = 255
+_ARDUPILOT_ALT_RESOLUTION_M = 0.01
+_SAME_FRAME = {MAV_FRAME_GLOBAL_INT: MAV_FRAME_GLOBAL,
+               MAV_FRAME_GLOBAL_RELATIVE_ALT_INT: MAV_FRAME_GLOBAL_RELATIVE_ALT,
+               MAV_FRAME_GLOBAL_TERRAIN_ALT_INT: MAV_FRAME_GLOBAL_TERRAIN_ALT}
 
 
 class WireItem(NamedTuple):
@@ -48,10 +67,25 @@ def to_wire(mission: Mission, convention: str = 'ardupilot') -> list[WireItem]:
         home_alt = mission.home_alt_amsl if math.isfinite(mission.home_alt_amsl) else 0.0
         items.insert(0, MissionItem(MAV_CMD_NAV_WAYPOINT, MAV_FRAME_GLOBAL, mission.home_lat,
                                     mission.home_lon, home_alt))
-    return [WireItem(seq, int(item.frame), int(item.command), 1 if item.autocontinue else 0,
+    wire = [WireItem(seq, int(item.frame), int(item.command), 1 if item.autocontinue else 0,
                      *(float(p) for p in item.params), _to_int7(item.lat), _to_int7(item.lon),
                      float(item.alt))
             for seq, item in enumerate(items)]
+    return [_as_ardupilot_stores(item) for item in wire] if convention == 'ardupilot' else wire
+
+
+def _as_ardupilot_stores(item: WireItem) -> WireItem:
+    if item.command in _ARDUPILOT_NO_P2_P4:
+        return item._replace(param2=0.0, param3=0.0, param4=0.0)
+    if item.command == MAV_CMD_NAV_LOITER_TURNS:
+        turns, radius = round(item.param1), round(item.param3)
+        if not 1 <= turns <= 255 or abs(radius) > _ARDUPILOT_MAX_LOITER_RADIUS_M:
+            raise BridgeError(BridgeCode.INVALID_MISSION,
+                              f'item {item.seq}: ArduPilot stores LOITER_TURNS with 1-255 whole '
+                              f'turns and a radius up to {_ARDUPILOT_MAX_LOITER_RADIUS_M} m, '
+                              f'got {item.param1:g} turns of {item.param3:g} m')
+        return item._replace(param1=float(turns), param3=float(radius))
+    return item
 
 
 def _float32(value: float) -> float:
@@ -69,16 +103,26 @@ def compare_wire(sent: list[WireItem], got: list[WireItem], convention: str) -> 
 
     Integers (frame, command, autocontinue, x, y) must match exactly, floats as float32.
     ArduPilot overwrites seq 0 with its own home, so under that convention only its presence
-    is checked.
+    is checked, and the rest within what ArduPilot keeps (see the module's docstring).
     """
     if len(sent) != len(got):
         return f'vehicle holds {len(got)} items, {len(sent)} were sent'
-    first = 1 if convention == 'ardupilot' else 0
-    for a, b in zip(sent[first:], got[first:]):
-        for name in ('seq', 'frame', 'command', 'autocontinue', 'x', 'y'):
+    ardupilot = convention == 'ardupilot'
+    for a, b in zip(sent[ardupilot:], got[ardupilot:]):
+        for name in ('seq', 'command', 'autocontinue', 'x', 'y'):
             if getattr(a, name) != getattr(b, name):
                 return f'item {a.seq}: {name} sent {getattr(a, name)}, read {getattr(b, name)}'
-        for name in ('param1', 'param2', 'param3', 'param4', 'z'):
+        frames = (a.frame, b.frame) if not ardupilot else \
+            (_SAME_FRAME.get(a.frame, a.frame), _SAME_FRAME.get(b.frame, b.frame))
+        if frames[0] != frames[1]:
+            return f'item {a.seq}: frame sent {a.frame}, read {b.frame}'
+        params = ('param1',) if ardupilot and a.command in _ARDUPILOT_NO_P2_P4 else \
+            ('param1', 'param2', 'param3', 'param4')
+        for name in params:
             if not _same_float(getattr(a, name), getattr(b, name)):
                 return f'item {a.seq}: {name} sent {getattr(a, name)}, read {getattr(b, name)}'
+        same_z = abs(a.z - b.z) <= _ARDUPILOT_ALT_RESOLUTION_M / 2 + 1e-4 if ardupilot else \
+            _same_float(a.z, b.z)
+        if not same_z:
+            return f'item {a.seq}: z sent {a.z}, read {b.z}'
     return None
