@@ -44,8 +44,8 @@ def volatile_qos():
 
 def georef():
     return GeoReference(nw_lat=42.8845, nw_lon=-85.4235, se_lat=42.8775, se_lon=-85.4143,
-                        width_px=512, height_px=512, has_affine=True,
-                        affine=[-85.4235, 1.8e-5, 0.0, 42.8845, 0.0, -1.37e-5])
+                        width_px=512, height_px=512, crs='EPSG:4326',
+                        transform=[-85.4235, 1.8e-5, 0.0, 42.8845, 0.0, -1.37e-5])
 
 
 def make_scene():

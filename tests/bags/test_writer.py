@@ -75,7 +75,7 @@ def test_qos_and_project_types_round_trip_through_rosbags(tmp_path):
     writer.add_topic('/vlpa/g', 'vlpa_interfaces/msg/GeoReference', [LATCHED, LATCHED])
     store = writer.types.typestore
     geo = store.types['vlpa_interfaces/msg/GeoReference'](
-        1.5, 2.5, 3.5, 4.5, 640, 480, True, np.arange(6, dtype=np.float64))
+        1.5, 2.5, 3.5, 4.5, 640, 480, 'EPSG:32616', np.arange(6, dtype=np.float64))
     writer.write('/vlpa/g', store.serialize_cdr(geo, 'vlpa_interfaces/msg/GeoReference'), 7)
     writer.close()
     with Reader(tmp_path / 'b') as reader:
@@ -84,8 +84,8 @@ def test_qos_and_project_types_round_trip_through_rosbags(tmp_path):
         assert connection.digest.startswith('RIHS01_') and len(connection.digest) == 71
         (_c, _t, raw), = reader.messages()
     back = store.deserialize_cdr(raw, 'vlpa_interfaces/msg/GeoReference')
-    assert (back.width_px, back.height_px, back.has_affine) == (640, 480, True)
-    assert back.affine.tolist() == [0.0, 1.0, 2.0, 3.0, 4.0, 5.0]
+    assert (back.width_px, back.height_px, back.crs) == (640, 480, 'EPSG:32616')
+    assert back.transform.tolist() == [0.0, 1.0, 2.0, 3.0, 4.0, 5.0]
 
 
 def test_a_torn_last_write_is_repaired_keeping_every_complete_message(tmp_path):

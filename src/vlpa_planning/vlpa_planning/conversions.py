@@ -7,23 +7,30 @@ from nav_msgs.msg import Path
 from vlpa_interfaces.msg import (ErrorCode, GeoReference as GeoReferenceMsg, MissionOptions,
                                  PointedObject, Route)
 
-from vlpa_planning.errors import PlanningCode, PlanningError
-from vlpa_planning.geo import GeoReference, LocalFrame, path_length_m
+from vlpa_planning.geo import (AffineGeoReference, AnyGeoReference, GeoReference, LocalFrame,
+                               path_length_m)
 from vlpa_planning.grid import ObstacleGrid
 
 MAP_FRAME = 'map'
 
 
-def georef_from_msg(msg: GeoReferenceMsg) -> GeoReference:
-    """Raises PlanningError(INVALID_INPUT) on a degenerate or affine reference."""
-    if msg.has_affine:
-        raise PlanningError(PlanningCode.INVALID_INPUT,
-                            'affine geo-references are reserved and not supported yet')
+def georef_from_msg(msg: GeoReferenceMsg) -> AnyGeoReference:
+    """The corners, or with a `crs` the affine map (GeoReference.msg). Raises
+    PlanningError(INVALID_INPUT) on a degenerate reference or an unknown CRS."""
+    if msg.crs:
+        return AffineGeoReference(msg.crs, tuple(msg.transform), int(msg.width_px),
+                                  int(msg.height_px))
     return GeoReference(msg.nw_lat, msg.nw_lon, msg.se_lat, msg.se_lon,
                         int(msg.width_px), int(msg.height_px))
 
 
-def georef_to_msg(georef: GeoReference) -> GeoReferenceMsg:
+def georef_to_msg(georef: AnyGeoReference) -> GeoReferenceMsg:
+    """An affine reference keeps its CRS and transform; its corners are its bounding box."""
+    if isinstance(georef, AffineGeoReference):
+        north, west, south, east = georef.bounds_latlon()
+        return GeoReferenceMsg(nw_lat=north, nw_lon=west, se_lat=south, se_lon=east,
+                               width_px=georef.width_px, height_px=georef.height_px,
+                               crs=georef.crs, transform=list(georef.transform))
     return GeoReferenceMsg(nw_lat=georef.nw_lat, nw_lon=georef.nw_lon, se_lat=georef.se_lat,
                            se_lon=georef.se_lon, width_px=georef.width_px,
                            height_px=georef.height_px)
@@ -35,12 +42,12 @@ def returns_home(options: MissionOptions) -> bool:
     return options.return_home or (options.land and not options.land_at_last_target)
 
 
-def default_home_pixel(georef: GeoReference) -> tuple[float, float]:
+def default_home_pixel(georef: AnyGeoReference) -> tuple[float, float]:
     """The papers' take-off point: (10 %, 10 %) of the tile."""
     return 0.1 * georef.width_px, 0.1 * georef.height_px
 
 
-def pointed_object(label: str, x: float, y: float, georef: GeoReference | None,
+def pointed_object(label: str, x: float, y: float, georef: AnyGeoReference | None,
                    score: float = 1.0, region=None) -> PointedObject:
     """A PointedObject; lat/lon from the tile when `georef` is given, else 0.
 
@@ -57,7 +64,7 @@ def region_of(obj: PointedObject) -> list[tuple[float, float]]:
     return [(p.x, p.y) for p in obj.region.points]
 
 
-def path_from_pixels(points_px, georef: GeoReference, home_latlon: tuple[float, float],
+def path_from_pixels(points_px, georef: AnyGeoReference, home_latlon: tuple[float, float],
                      altitude_m: float, stamp) -> Path:
     """Pixel polyline -> nav_msgs/Path in `map` (ENU metres, origin at home)."""
     frame = LocalFrame(*home_latlon)
@@ -81,7 +88,7 @@ def path_to_latlon(path: Path, home_latlon: tuple[float, float]) -> list[tuple[f
     return [frame.to_latlon(p.pose.position.x, p.pose.position.y) for p in path.poses]
 
 
-def path_to_pixels(path: Path, georef: GeoReference,
+def path_to_pixels(path: Path, georef: AnyGeoReference,
                    home_latlon: tuple[float, float]) -> list[tuple[float, float]]:
     return [georef.latlon_to_pixel(lat, lon) for lat, lon in path_to_latlon(path, home_latlon)]
 
@@ -108,7 +115,7 @@ def obstacle_grid(msg, cell_px: float, margin_m: float, obstacle_radius_px: floa
         margin_m=margin_m, metres_per_px=georef.metres_per_pixel())
 
 
-def fill_route_geometry(route, legs_px, georef: GeoReference) -> None:
+def fill_route_geometry(route, legs_px, georef: AnyGeoReference) -> None:
     """Set route.path, target_pose_index, leg_lengths_m and length_m from pixel legs.
 
     `legs_px[k]` is the polyline of leg k (home -> first target, ..., last -> home when closed);

@@ -1,17 +1,23 @@
 """Pixel <-> WGS-84 <-> local ENU geometry, and true path lengths.
 
 Pixels: x to the right, y down, origin at the tile's top-left corner (the north-west corner).
-The tile is linear in lat/lon (the benchmark's and the papers' convention).
+Two kinds of tile: `GeoReference`, linear in lat/lon between its corners (the benchmark's and the
+papers' convention), and `AffineGeoReference`, a georeferenced raster's affine map into its CRS
+(UTM, web mercator, EPSG:4326, ...), converted to WGS-84 by pyproj.
 ENU: REP-103 `map` frame, x east, y north, metres, on the tangent plane of the WGS-84 ellipsoid at
 the origin (home), height 0 on the ellipsoid.
 Distances: WGS-84 geodesics via geographiclib (Karney's algorithm, accurate to nanometres).
 """
 
+import functools
 import math
 from dataclasses import dataclass
 from typing import Iterable, Sequence
 
+import numpy as np
 from geographiclib.geodesic import Geodesic
+from pyproj import CRS, Transformer
+from pyproj.exceptions import CRSError
 
 from vlpa_planning.errors import PlanningCode, PlanningError
 
@@ -83,6 +89,118 @@ class GeoReference:
         """(lat, lon) of the NW, NE, SE, SW corners, in that order."""
         return ((self.nw_lat, self.nw_lon), (self.nw_lat, self.se_lon),
                 (self.se_lat, self.se_lon), (self.se_lat, self.nw_lon))
+
+
+@functools.lru_cache(maxsize=32)
+def _to_from_wgs84(crs: str) -> tuple[Transformer, Transformer]:
+    """(CRS -> WGS-84, WGS-84 -> CRS) transformers, easting or longitude first (pyproj's
+    transformers are thread-safe)."""
+    try:
+        source = CRS.from_user_input(crs)
+    except CRSError as exc:
+        raise PlanningError(PlanningCode.INVALID_INPUT,
+                            f'CRS "{crs[:120]}" is not one pyproj reads: {exc}') from exc
+    if not (source.is_geographic or source.is_projected):
+        raise PlanningError(PlanningCode.INVALID_INPUT,
+                            f'CRS "{source.name}" is neither geographic nor projected')
+    return (Transformer.from_crs(source, 'EPSG:4326', always_xy=True),
+            Transformer.from_crs('EPSG:4326', source, always_xy=True))
+
+
+_EDGE_SAMPLES = 64
+
+
+@dataclass(frozen=True)
+class AffineGeoReference:
+    """A raster georeferenced by an affine map into a CRS (a GeoTIFF's or a world file's).
+
+    `transform` is GDAL's GeoTransform: X = t0 + t1 * x + t2 * y, Y = t3 + t4 * x + t5 * y, in
+    the CRS's units, X the easting (or longitude) whatever the CRS's axis order. `crs` is what
+    pyproj reads: 'EPSG:32616', WKT, a PROJ string.
+    """
+
+    crs: str
+    transform: tuple[float, float, float, float, float, float]
+    width_px: int
+    height_px: int
+
+    def __post_init__(self):
+        t = tuple(float(v) for v in self.transform)
+        object.__setattr__(self, 'transform', t)
+        if len(t) != 6 or not all(math.isfinite(v) for v in t):
+            raise PlanningError(PlanningCode.INVALID_INPUT,
+                                f'transform {t} is not six finite numbers')
+        if self.width_px <= 0 or self.height_px <= 0:
+            raise PlanningError(PlanningCode.INVALID_INPUT,
+                                f'tile size {self.width_px}x{self.height_px} px is not positive')
+        det = t[1] * t[5] - t[2] * t[4]
+        if det == 0.0:
+            raise PlanningError(PlanningCode.INVALID_INPUT, f'transform {t} is singular')
+        object.__setattr__(self, '_inverse', (t[5] / det, -t[2] / det, -t[4] / det, t[1] / det))
+        to_wgs84, from_wgs84 = _to_from_wgs84(self.crs)
+        object.__setattr__(self, '_to_wgs84', to_wgs84)
+        object.__setattr__(self, '_from_wgs84', from_wgs84)
+        names = ('top-left', 'top-right', 'bottom-right', 'bottom-left')
+        for (lat, lon), name in zip(self.corners_latlon(), names):
+            _check_latlon(lat, lon, f'the {name} corner of the {self.crs[:40]} raster')
+
+    def pixel_to_latlon(self, x: float, y: float) -> tuple[float, float]:
+        """(x, y) pixels -> (lat, lon) degrees through the transform and the CRS."""
+        t = self.transform
+        lon, lat = self._to_wgs84.transform(t[0] + t[1] * x + t[2] * y,
+                                            t[3] + t[4] * x + t[5] * y)
+        return float(lat), float(lon)
+
+    def latlon_to_pixel(self, lat: float, lon: float) -> tuple[float, float]:
+        """(lat, lon) degrees -> (x, y) pixels, the inverse of `pixel_to_latlon`."""
+        east, north = self._from_wgs84.transform(lon, lat)
+        t, (a, b, c, d) = self.transform, self._inverse
+        dx, dy = east - t[0], north - t[3]
+        return float(a * dx + b * dy), float(c * dx + d * dy)
+
+    def metres_per_pixel(self) -> tuple[float, float]:
+        """True ground size of one pixel along x and along y, metres (WGS-84 geodesics across
+        the tile through its centre; east and north for a north-up raster)."""
+        w, h = self.width_px, self.height_px
+        width_m = geodesic_distance_m(*self.pixel_to_latlon(0.0, 0.5 * h),
+                                      *self.pixel_to_latlon(w, 0.5 * h))
+        height_m = geodesic_distance_m(*self.pixel_to_latlon(0.5 * w, 0.0),
+                                       *self.pixel_to_latlon(0.5 * w, h))
+        return width_m / w, height_m / h
+
+    def contains_pixel(self, x: float, y: float) -> bool:
+        """True when (x, y) lies on the tile: 0 <= x < width and 0 <= y < height."""
+        return 0.0 <= x < self.width_px and 0.0 <= y < self.height_px
+
+    def corners_latlon(self) -> tuple[tuple[float, float], ...]:
+        """(lat, lon) of the top-left, top-right, bottom-right, bottom-left pixel corners."""
+        w, h = self.width_px, self.height_px
+        return tuple(self.pixel_to_latlon(x, y) for x, y in ((0, 0), (w, 0), (w, h), (0, h)))
+
+    def bounds_latlon(self) -> tuple[float, float, float, float]:
+        """(north, west, south, east) degrees: the WGS-84 bounding box of the footprint, its
+        edges sampled (in a projected CRS they are curves in lat/lon)."""
+        s = np.linspace(0.0, 1.0, _EDGE_SAMPLES)
+        w, h = self.width_px, self.height_px
+        x = np.concatenate([s * w, np.full_like(s, w), s * w, np.zeros_like(s)])
+        y = np.concatenate([np.zeros_like(s), s * h, np.full_like(s, h), s * h])
+        t = self.transform
+        lon, lat = self._to_wgs84.transform(t[0] + t[1] * x + t[2] * y,
+                                            t[3] + t[4] * x + t[5] * y)
+        return float(lat.max()), float(lon.min()), float(lat.min()), float(lon.max())
+
+
+AnyGeoReference = GeoReference | AffineGeoReference
+
+
+def corner_mismatch_px(georef, other) -> float:
+    """How far apart two references of one image put it: the largest distance, in pixels,
+    between a corner of `georef`'s pixel grid and the pixel `other` gives that corner's lat/lon.
+    """
+    w, h = georef.width_px, georef.height_px
+    return max(math.hypot(*np.subtract(other.latlon_to_pixel(*georef.pixel_to_latlon(x, y)),
+                                       (x, y)))
+               for x, y in ((0, 0), (w, 0), (w, h), (0, h)))
 
 
 def _ecef(lat: float, lon: float) -> tuple[float, float, float]:

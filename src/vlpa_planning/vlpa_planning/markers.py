@@ -14,7 +14,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 from vlpa_interfaces.msg import Route
 
 from vlpa_planning.conversions import MAP_FRAME, region_of
-from vlpa_planning.geo import GeoReference, LocalFrame
+from vlpa_planning.geo import AnyGeoReference, LocalFrame
 
 _TARGET = ColorRGBA(r=1.0, g=0.55, b=0.0, a=1.0)
 _ORBIT = ColorRGBA(r=1.0, g=0.85, b=0.2, a=0.9)
@@ -25,7 +25,7 @@ _WHITE = ColorRGBA(r=1.0, g=1.0, b=1.0, a=1.0)
 _CIRCLE_SEGMENTS = 36
 
 
-def route_markers(route: Route, georef: GeoReference, obstacle_radius_px: float,
+def route_markers(route: Route, georef: AnyGeoReference, obstacle_radius_px: float,
                   stamp) -> MarkerArray:
     """Markers of a successfully refined `route` (its path's z is the cruise height)."""
     frame = LocalFrame(route.home.latitude, route.home.longitude)
