@@ -13,6 +13,8 @@
   <exec_depend>vlpa_planning</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-opencv</exec_depend>
+  <exec_depend>python3-rasterio</exec_depend>
+  <exec_depend>python3-pyproj</exec_depend>
   <!-- optional, for the transformers backends: torch, transformers, pillow (requirements.txt) -->
   <test_depend>python3-pytest</test_depend>
 

@@ -1,7 +1,7 @@
 """The `vlpa` command: run the graph, plan a mission, upload a file, benchmark.
 
     vlpa up [--params FILE] [--namespace NS] [--record DIR] [--output-root DIR ...]
-    vlpa plan --image TILE --bounds NW_LAT,NW_LON,SE_LAT,SE_LON --instruction TEXT --out DIR
+    vlpa plan --image TILE [--bounds NW_LAT,NW_LON,SE_LAT,SE_LON] --instruction TEXT --out DIR
     vlpa demo [--out DIR]
     vlpa replay BAG [--topics TOPIC ...] [--namespace NS] [--rate R]
     vlpa upload FILE.plan|FILE.waypoints --connection URL
@@ -115,9 +115,11 @@ def cmd_bench(args) -> int:
 
 def _plan_args(parser: argparse.ArgumentParser, example: bool) -> None:
     if not example:
-        parser.add_argument('--image', required=True, help='the tile (PNG/JPEG)')
-        parser.add_argument('--bounds', required=True, metavar='NW_LAT,NW_LON,SE_LAT,SE_LON',
-                            help='WGS-84 corners of the tile, degrees')
+        parser.add_argument('--image', required=True, help='the tile or area: a GeoTIFF, or '
+                            'a PNG/JPEG (with a world file beside it, or --bounds)')
+        parser.add_argument('--bounds', metavar='NW_LAT,NW_LON,SE_LAT,SE_LON',
+                            help='WGS-84 corners of an image without a geo-reference of its '
+                            'own, degrees (linear in lat/lon between them)')
         parser.add_argument('--instruction', required=True, help='what to fly, in words')
         parser.add_argument('--home', metavar='LAT,LON[,ALT_AMSL]',
                             help='take-off point, with its altitude above sea level if known '

@@ -5,14 +5,18 @@ import time
 import uuid
 from contextlib import contextmanager
 
-import cv2
 import yaml
 from action_msgs.msg import GoalStatus
 from rclpy.action import ActionClient
 from rclpy.action.client import ClientGoalHandle
 from unique_identifier_msgs.msg import UUID
 from vlpa_interfaces.action import PlanMission
-from vlpa_interfaces.msg import ErrorCode, GeoReference
+from vlpa_interfaces.msg import ErrorCode
+from vlpa_perception.errors import PerceptionError
+from vlpa_perception.raster import GEOREF_SOURCES, read_info, resolve_georef
+from vlpa_planning.conversions import georef_to_msg
+from vlpa_planning.errors import PlanningError
+from vlpa_planning.geo import GeoReference
 
 from vlpa_bringup.graph import (NODES, GraphError, Supervisor, default_params_file,
                                 output_roots_args, recorder)
@@ -36,17 +40,34 @@ def _floats(text: str, count: int, what: str) -> list[float]:
     return values
 
 
+def _refused(exc: PerceptionError | PlanningError) -> SystemExit:
+    return SystemExit(f'vlpa plan: {exc.code.name} ({int(exc.code)}): {exc.message}')
+
+
 def build_goal(args) -> PlanMission.Goal:
-    image = cv2.imread(args.image, cv2.IMREAD_UNCHANGED)
-    if image is None:
-        raise SystemExit(f'vlpa plan: BAD_IMAGE ({ErrorCode.BAD_IMAGE}): cannot read the image '
-                         f'{args.image}')
-    nw_lat, nw_lon, se_lat, se_lon = _floats(args.bounds, 4, '--bounds')
+    """The goal of `vlpa plan`. The image's header (never its pixels) gives its size and its own
+    geo-reference, if any; --bounds is needed without one and must agree with one."""
+    try:
+        info = read_info(args.image)
+    except PerceptionError as exc:
+        raise _refused(exc) from exc
     goal = PlanMission.Goal(
         instruction=args.instruction, image_path=os.path.abspath(args.image),
-        georef=GeoReference(nw_lat=nw_lat, nw_lon=nw_lon, se_lat=se_lat, se_lon=se_lon,
-                            width_px=image.shape[1], height_px=image.shape[0]),
         output_dir=os.path.abspath(args.out), upload=bool(args.connection or args.upload))
+    if args.bounds:
+        try:
+            bounds = GeoReference(*_floats(args.bounds, 4, '--bounds'), info.width_px,
+                                  info.height_px)
+            resolve_georef(bounds, info, '--bounds')
+        except (PerceptionError, PlanningError) as exc:
+            raise _refused(exc) from exc
+        goal.georef = georef_to_msg(bounds)
+    elif info.georef is None:
+        raise SystemExit(f'vlpa plan: INVALID_INPUT ({ErrorCode.INVALID_INPUT}): {args.image} '
+                         f'has no geo-reference ({GEOREF_SOURCES}): give --bounds '
+                         'NW_LAT,NW_LON,SE_LAT,SE_LON')
+    for note in info.notes:
+        print(f'vlpa plan: {note}')
     goal.home_source = args.home_source
     if args.home:
         goal.has_home = True

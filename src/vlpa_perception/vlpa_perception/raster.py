@@ -1,0 +1,244 @@
+"""Image files and their own geo-reference: GeoTIFF tags, or a world file beside a plain image.
+
+A TIFF is read with rasterio (GDAL): its GeoTIFF transform and CRS, then its bands as RGB. Other
+images (JPEG, PNG, ...) are decoded by `decode_image`; their geo-reference is a world file
+beside them (`tile.jgw`, `tile.pgw`, `tile.tfw`, `tile.jpgw`, ... or `tile.wld`). A transform
+without a CRS (a world file, a TIFF without GeoKeys) takes the CRS of a `.prj` or `.aux.xml`
+beside the image, else EPSG:4326 when its corners are degrees (a note says so), else the file is
+refused. `read_info` reads headers only, never the pixels.
+"""
+import math
+import warnings
+import xml.etree.ElementTree as ElementTree
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+import rasterio
+from PIL import Image
+from pyproj import CRS
+from pyproj.exceptions import CRSError
+from rasterio.enums import ColorInterp
+from rasterio.errors import NotGeoreferencedWarning, RasterioError
+from vlpa_planning.errors import PlanningError
+from vlpa_planning.geo import AffineGeoReference, AnyGeoReference, corner_mismatch_px
+
+from vlpa_perception.errors import PerceptionCode, PerceptionError
+from vlpa_perception.pointing.image import MAX_SIDE_PX, decode_image
+
+# Two references of one image agree when they put every corner within this of each other.
+MAX_MISMATCH_PX = 0.5
+GEOREF_SOURCES = 'GeoTIFF tags, or a world file (.jgw, .pgw, .tfw, .wld) beside it'
+_TIFF_MAGIC = (b'II*\x00', b'MM\x00*', b'II+\x00', b'MM\x00+')
+
+
+@dataclass(frozen=True)
+class RasterInfo:
+    """What an image file's header and sidecars say. `georef` is None when it has none;
+    `source` says where it came from; `notes` are worth telling the user (assumed CRS, nodata)."""
+
+    path: str
+    width_px: int
+    height_px: int
+    georef: AffineGeoReference | None
+    source: str = ''
+    notes: tuple[str, ...] = ()
+
+
+def read_info(path: str | Path) -> RasterInfo:
+    """Size and geo-reference of an image file, from its header and sidecars only.
+
+    Raises PerceptionError(BAD_IMAGE) naming the reason for an unreadable or unsupported file.
+    """
+    path = Path(path)
+    if _is_tiff(path):
+        with _open_tiff(path) as dataset:
+            return _tiff_info(path, dataset)
+    try:
+        with Image.open(path) as header:
+            width, height = header.size
+    except Image.DecompressionBombError as exc:
+        raise PerceptionError(PerceptionCode.BAD_IMAGE, f'{path}: {exc}') from exc
+    except (OSError, ValueError, SyntaxError) as exc:
+        raise PerceptionError(PerceptionCode.BAD_IMAGE,
+                              f'{path}: not an image whose header can be read ({exc})') from exc
+    return _world_file_info(path, width, height)
+
+
+def read_image(path: str | Path, max_side_px: int = MAX_SIDE_PX
+               ) -> tuple[np.ndarray, RasterInfo]:
+    """The RGB uint8 pixels of an image file and its `RasterInfo`. A TIFF larger than
+    `max_side_px` a side is refused before its pixels are read. BAD_IMAGE on any failure."""
+    path = Path(path)
+    if not _is_tiff(path):
+        image = decode_image(path, max_side_px)
+        return image, _world_file_info(path, image.shape[1], image.shape[0])
+    with _open_tiff(path) as dataset:
+        info = _tiff_info(path, dataset)
+        if max(info.width_px, info.height_px) > max_side_px:
+            raise PerceptionError(
+                PerceptionCode.BAD_IMAGE,
+                f'{path}: the header says {info.width_px}x{info.height_px} px, larger than '
+                f'{max_side_px} px a side (refused before reading)')
+        try:
+            image, masked = _tiff_rgb(path, dataset)
+        except RasterioError as exc:
+            raise PerceptionError(PerceptionCode.BAD_IMAGE,
+                                  f'{path}: unreadable pixels ({exc})') from exc
+    if masked:
+        info = replace(info, notes=info.notes + (
+            f'{100.0 * masked:.3g} % of {path.name} has no data (nodata or transparent): read '
+            'as black, which a backend may take for water or shadow',))
+    return image, info
+
+
+def resolve_georef(given: AnyGeoReference | None, info: RasterInfo,
+                   what: str = "the request's georef") -> AnyGeoReference | None:
+    """The geo-reference to use: the file's own when it has one, else `given` (None when
+    neither). INVALID_INPUT, naming both, when `given` contradicts the file's by more than
+    MAX_MISMATCH_PX at a corner."""
+    if info.georef is None:
+        return given
+    if given is not None:
+        mismatch = corner_mismatch_px(info.georef, given)
+        if not mismatch <= MAX_MISMATCH_PX:
+            north, west, south, east = info.georef.bounds_latlon()
+            raise PerceptionError(
+                PerceptionCode.INVALID_INPUT,
+                f'{what} contradicts the geo-reference of {info.path} ({info.source}, '
+                f'{_crs_name(info.georef.crs)}, bounding box N {north:.6f} W {west:.6f} '
+                f'S {south:.6f} E {east:.6f}): a corner lies {mismatch:.1f} px from where the '
+                f'file puts it (at most {MAX_MISMATCH_PX} px); leave {what} out to use the '
+                "file's")
+    return info.georef
+
+
+def _is_tiff(path: Path) -> bool:
+    try:
+        with open(path, 'rb') as handle:
+            return handle.read(4) in _TIFF_MAGIC
+    except OSError as exc:
+        raise PerceptionError(PerceptionCode.BAD_IMAGE, f'cannot read {path}: {exc}') from exc
+
+
+def _open_tiff(path: Path):
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter('ignore', NotGeoreferencedWarning)
+            # The file's own tags only: world files and .aux.xml are read here, as for any image.
+            return rasterio.open(path, driver='GTiff', GEOREF_SOURCES='INTERNAL')
+    except RasterioError as exc:
+        raise PerceptionError(PerceptionCode.BAD_IMAGE,
+                              f'{path}: not a readable TIFF ({exc})') from exc
+
+
+def _tiff_info(path: Path, dataset) -> RasterInfo:
+    width, height = dataset.width, dataset.height
+    if dataset.transform.is_identity and dataset.crs is None:
+        if dataset.gcps[0] or dataset.rpcs:
+            raise PerceptionError(
+                PerceptionCode.BAD_IMAGE,
+                f'{path}: georeferenced by ground control points or RPCs only, which vlpa does '
+                'not read: warp it onto a transform first (gdalwarp)')
+        return _world_file_info(path, width, height)
+    crs = CRS.from_wkt(dataset.crs.to_wkt()) if dataset.crs is not None else None
+    return _georeferenced(path, width, height, dataset.transform.to_gdal(), crs, 'GeoTIFF tags')
+
+
+def _tiff_rgb(path: Path, dataset) -> tuple[np.ndarray, float]:
+    """RGB uint8 bands (one or two bands: grey) and the fraction of pixels without data."""
+    if set(dataset.dtypes) != {'uint8'}:
+        raise PerceptionError(
+            PerceptionCode.BAD_IMAGE,
+            f'{path}: {"/".join(sorted(set(dataset.dtypes)))} samples; vlpa reads 8-bit images '
+            '(convert with gdal_translate -ot Byte -scale)')
+    colours = dataset.colorinterp
+    if colours[0] == ColorInterp.palette:
+        raise PerceptionError(PerceptionCode.BAD_IMAGE,
+                              f'{path}: a palette image; vlpa reads grey or RGB bands (expand '
+                              'it with gdal_translate -expand rgb)')
+    if dataset.count >= 3:
+        named = [colours.index(c) + 1 if c in colours else None
+                 for c in (ColorInterp.red, ColorInterp.green, ColorInterp.blue)]
+        bands = named if None not in named else [1, 2, 3]
+    else:
+        bands = [1, 1, 1]
+    image = np.ascontiguousarray(np.moveaxis(dataset.read(bands), 0, -1))
+    valid = dataset.dataset_mask() > 0
+    masked = 1.0 - float(np.count_nonzero(valid)) / valid.size
+    image[~valid] = 0
+    return image, masked
+
+
+def _world_file_info(path: Path, width: int, height: int) -> RasterInfo:
+    world = _world_file(path)
+    if world is None:
+        return RasterInfo(str(path), width, height, None)
+    try:
+        values = [float(v) for v in world.read_text().split()]
+    except (OSError, UnicodeDecodeError, ValueError) as exc:
+        raise PerceptionError(PerceptionCode.BAD_IMAGE,
+                              f'{world}: not a readable world file ({exc})') from exc
+    if len(values) != 6 or not all(math.isfinite(v) for v in values):
+        raise PerceptionError(PerceptionCode.BAD_IMAGE,
+                              f'{world}: a world file holds 6 numbers, it has {len(values)}')
+    a, d, b, e, c, f = values
+    # A world file places the centre of the top-left pixel; GDAL's transform its outer corner.
+    transform = (c - 0.5 * a - 0.5 * b, a, b, f - 0.5 * d - 0.5 * e, d, e)
+    return _georeferenced(path, width, height, transform, None, f'world file {world.name}')
+
+
+def _world_file(path: Path) -> Path | None:
+    ext = path.suffix[1:]
+    if not ext:
+        return None
+    for name in (ext[0] + ext[-1] + 'w', ext + 'w', 'wld'):
+        for candidate in (name.lower(), name.upper()):
+            world = path.with_suffix('.' + candidate)
+            if world.is_file():
+                return world
+    return None
+
+
+def _georeferenced(path: Path, width: int, height: int, transform, crs: CRS | None,
+                   source: str) -> RasterInfo:
+    notes = ()
+    if crs is None:
+        crs, where = _sidecar_crs(path)
+        if crs is None:
+            notes = (f'{path.name}: {source} names no CRS and no .prj or .aux.xml is beside it: '
+                     'read as EPSG:4326 degrees',)
+            crs = CRS.from_epsg(4326)
+        source = f'{source}, CRS from {where}' if where else source
+    try:
+        georef = AffineGeoReference(_crs_text(crs), transform, width, height)
+    except PlanningError as exc:
+        raise PerceptionError(PerceptionCode.BAD_IMAGE,
+                              f'{path}: unusable geo-reference ({source}): {exc.message}') from exc
+    return RasterInfo(str(path), width, height, georef, source, notes)
+
+
+def _sidecar_crs(path: Path) -> tuple[CRS | None, str]:
+    prj = path.with_suffix('.prj')
+    aux = path.with_name(path.name + '.aux.xml')
+    try:
+        if prj.is_file():
+            return CRS.from_user_input(prj.read_text().strip()), prj.name
+        if aux.is_file():
+            srs = ElementTree.parse(aux).getroot().findtext('SRS')
+            if srs:
+                return CRS.from_user_input(srs.strip()), aux.name
+    except (OSError, UnicodeDecodeError, ElementTree.ParseError, CRSError) as exc:
+        raise PerceptionError(PerceptionCode.BAD_IMAGE,
+                              f'{path}: unreadable CRS beside it ({exc})') from exc
+    return None, ''
+
+
+def _crs_text(crs: CRS) -> str:
+    """'EPSG:32616' when the CRS is exactly an authority's, else its WKT."""
+    authority = crs.to_authority(min_confidence=100)
+    return ':'.join(authority) if authority else crs.to_wkt()
+
+
+def _crs_name(text: str) -> str:
+    return text if len(text) < 40 else CRS.from_user_input(text).name
