@@ -3,7 +3,8 @@
 It starts ``python -m vlpa_perception.pointing_node`` (classical backend) in a unique namespace
 (tests/conftest.py isolates the DDS domain) and checks point_objects (image message and path,
 lat/lon from a geo-reference), the error codes of bad images and labels with the node still
-serving afterwards, parse_instruction, and mission_request -> latched scene.
+serving afterwards, parse_instruction, and mission_request -> latched scene, also from a GeoTIFF
+that brings its own geo-reference.
 """
 import math
 import os
@@ -25,6 +26,7 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy  # noqa: E
 from vlpa_interfaces.msg import ErrorCode, GeoReference, MissionRequest, Scene  # noqa: E402
 from vlpa_interfaces.srv import ParseInstruction, PointObjects  # noqa: E402
 
+from raster_helpers import UTM16N, pyproj_latlon, write_geotiff  # noqa: E402
 from vlpa_perception.ros_image import image_to_msg  # noqa: E402
 from vlpa_perception.synthetic import make_tile  # noqa: E402
 from vlpa_planning.geo import GeoReference as Geo  # noqa: E402
@@ -294,6 +296,60 @@ def test_mission_request_without_targets_in_the_image(node_under_test, georef_ms
                              image=image_to_msg(field), georef=georef_msg)
     assert _scene_for(node_under_test, unclear).error.code == \
         ErrorCode.INSTRUCTION_NOT_UNDERSTOOD
+
+
+def _check_latlon_is_pyprojs(objects, transform):
+    assert objects
+    lat, lon = pyproj_latlon(UTM16N, transform, [o.x for o in objects], [o.y for o in objects])
+    assert np.array([(o.latitude, o.longitude) for o in objects]) == pytest.approx(
+        np.column_stack([lat, lon]), abs=1e-11)
+
+
+def test_a_geotiff_brings_its_own_georeference(node_under_test, tile, georef_msg, tmp_path):
+    """A GeoTIFF in UTM 16N and an empty georef: the scene carries the file's reference, every
+    object's lat/lon is pyproj's conversion of its pixel, and the pixels are the PNG's."""
+    image, truth = tile
+    path = tmp_path / 'area.tif'
+    transform = write_geotiff(path, image, UTM16N)
+    request = MissionRequest(mission_id=f'm{uuid.uuid4().hex[:6]}',
+                             instruction=PAPER_INSTRUCTION, image_path=str(path))
+    scene = _scene_for(node_under_test, request)
+    assert scene.error.code == ErrorCode.SUCCESS, scene.error.message
+    assert (scene.georef.crs, scene.georef.width_px, scene.georef.height_px) == \
+        (UTM16N, SIZE, SIZE)
+    assert scene.georef.transform.tolist() == list(transform)
+    objects = list(scene.targets) + list(scene.obstacles)
+    _check_latlon_is_pyprojs(objects, transform)
+    home = pyproj_latlon(UTM16N, transform, [0.1 * SIZE], [0.1 * SIZE])
+    assert [scene.home.latitude, scene.home.longitude] == pytest.approx(
+        np.concatenate(home), abs=1e-11)
+    by_msg = _point(node_under_test, ['building', 'water'], image=image_to_msg(image),
+                    georef=georef_msg)
+    by_path = _point(node_under_test, ['building', 'water'], path=path)
+    assert by_path.error.code == ErrorCode.SUCCESS, by_path.error.message
+    assert [(o.label, o.x, o.y) for o in by_path.objects] == \
+        [(o.label, o.x, o.y) for o in by_msg.objects]
+    _check_latlon_is_pyprojs(by_path.objects, transform)
+
+
+def test_a_contradicting_or_missing_georeference_is_invalid_input(node_under_test, tile,
+                                                                  georef_msg, tmp_path):
+    image, _ = tile
+    tif = tmp_path / 'area.tif'
+    write_geotiff(tif, image, UTM16N)
+    png = tmp_path / 'tile.png'
+    assert cv2.imwrite(str(png), cv2.cvtColor(image, cv2.COLOR_RGB2BGR))
+    for path, georef, says in ((tif, georef_msg, "the request's georef contradicts the "
+                                f'geo-reference of {tif} (GeoTIFF tags, EPSG:32616'),
+                               (png, GeoReference(), "no geo-reference: the request's georef "
+                                f'is empty and {png} has none of its own')):
+        request = MissionRequest(mission_id=f'm{uuid.uuid4().hex[:6]}',
+                                 instruction=PAPER_INSTRUCTION, image_path=str(path),
+                                 georef=georef)
+        scene = _scene_for(node_under_test, request)
+        assert scene.error.code == ErrorCode.INVALID_INPUT, scene.error.message
+        assert scene.error.message.startswith(says), scene.error.message
+        assert not scene.targets
 
 
 def _until_loaded(node, process, log, request, timeout=40.0):

@@ -15,7 +15,7 @@ from rcl_interfaces.msg import ParameterDescriptor
 from vlpa_interfaces.msg import MissionOptions, MissionRequest, Scene
 from vlpa_interfaces.srv import ParseInstruction, PointObjects
 from vlpa_planning.conversions import (default_home_pixel, error, georef_from_msg,
-                                       pointed_object)
+                                       georef_to_msg, pointed_object)
 from vlpa_planning.errors import PlanningError
 from vlpa_planning.ros_common import LATCHED, PipelineSubscription, spin
 
@@ -23,7 +23,7 @@ from vlpa_perception.errors import PerceptionCode, PerceptionError
 from vlpa_perception.instruction import parse_instruction
 from vlpa_perception.llm_instruction import make_instruction_parser
 from vlpa_perception.pointing import make_backend
-from vlpa_perception.pointing.image import decode_image
+from vlpa_perception.raster import GEOREF_SOURCES, read_image, resolve_georef
 from vlpa_perception.regions import RegionParams, obstacle_regions
 from vlpa_perception.ros_image import image_from_msg
 
@@ -172,12 +172,22 @@ class PointingNode(Node):
             response.error = self._unexpected('parse_instruction', exc)
         return response
 
-    def _image(self, image_msg, image_path: str):
-        if image_msg.width or image_msg.height or image_msg.data:
-            return image_from_msg(image_msg)
-        if not image_path:
+    def _image(self, request):
+        """The RGB tile, its geo-reference (None when neither the request nor the file gives
+        one) and notes on the file. The file's own geo-reference wins; a request's georef that
+        contradicts it is INVALID_INPUT."""
+        given = georef_from_msg(request.georef) if request.georef.width_px else None
+        if request.image.width or request.image.height or request.image.data:
+            image, info = image_from_msg(request.image), None
+        elif request.image_path:
+            image, info = read_image(request.image_path)
+        else:
             raise PerceptionError(PerceptionCode.BAD_IMAGE, 'neither an image nor a path given')
-        return decode_image(image_path)
+        if given is not None:
+            self._check_size(image, given)
+        if info is None:
+            return image, given, []
+        return image, resolve_georef(given, info), list(info.notes)
 
     @staticmethod
     def _check_size(image, georef) -> None:
@@ -210,11 +220,7 @@ class PointingNode(Node):
 
     def _on_point(self, request, response):
         try:
-            image = self._image(request.image, request.image_path)
-            georef = georef_from_msg(request.georef) if request.georef.width_px else None
-            if georef is not None:
-                self._check_size(image, georef)
-            notes = []
+            image, georef, notes = self._image(request)
             response.objects = self._objects(image, list(request.labels), georef, notes)
             response.warnings = notes
             response.error = error()
@@ -252,10 +258,15 @@ class PointingNode(Node):
         if spec.ignored:
             scene.warnings.append(f'words not understood: {", ".join(spec.ignored)}')
         scene.options = request.options if request.override_options else _options_msg(spec)
-        georef = georef_from_msg(request.georef)
-        image = self._image(request.image, request.image_path)
-        self._check_size(image, georef)
-        notes = []
+        image, georef, notes = self._image(request)
+        if georef is None:
+            raise PerceptionError(
+                PerceptionCode.INVALID_INPUT,
+                "no geo-reference: the request's georef is empty and "
+                + (f'{request.image_path} has none of its own ({GEOREF_SOURCES})'
+                   if request.image_path else 'an image message carries none')
+                + ': give georef (the corners) or a georeferenced image')
+        scene.georef = georef_to_msg(georef)
         objects = self._objects(image, spec.targets + spec.obstacles, georef, notes,
                                 obstacle_labels=set(spec.obstacles))
         scene.warnings.extend(notes)
