@@ -3,18 +3,24 @@
 A client in this (separate) process discovers the nodes, calls a service, runs plan_mission to a
 result with a nav_msgs/Path; supervision restarts a killed node; SIGTERM leaves no process.
 """
+import json
 import os
 import signal
 import time
 
+import numpy as np
 import pytest
 import rclpy
 from rclpy.node import NodeNameNonExistentError
+from vlpa_interfaces.action import PlanMission
 from vlpa_interfaces.msg import ErrorCode
 from vlpa_interfaces.srv import ParseInstruction
 
 from graph_helpers import PAPER_INSTRUCTION, alive, call, children, goal_for, plan, running_graph
+from raster_helpers import UTM16N, pyproj_latlon, write_geotiff
 from vlpa_bringup.graph import NODES
+from vlpa_perception.synthetic import make_tile
+from vlpa_planning.conversions import path_to_latlon
 
 
 @pytest.fixture(scope='module')
@@ -89,6 +95,33 @@ def test_a_bad_goal_returns_its_code_and_the_graph_keeps_serving(graph, tmp_path
     assert result.error.code == ErrorCode.INSTRUCTION_NOT_UNDERSTOOD
     result, _ = plan(node, goal_for(tmp_path))
     assert result.error.code == ErrorCode.SUCCESS
+
+
+def test_plan_mission_from_a_geotiff_with_no_georef(graph, tmp_path):
+    """A GeoTIFF in UTM 16N and an empty georef field: the file's reference goes down the whole
+    pipeline. Targets' lat/lon are pyproj's conversion of their pixels, and so are the mission
+    file's items and the path at each target."""
+    _ns, node, _up, _log = graph
+    image, _truth = make_tile(seed=3, size=384)
+    transform = write_geotiff(tmp_path / 'area.tif', image, UTM16N)
+    goal = PlanMission.Goal(instruction=PAPER_INSTRUCTION, image_path=str(tmp_path / 'area.tif'),
+                            output_dir=str(tmp_path / 'out'))
+    result, _ = plan(node, goal)
+    assert result.error.code == ErrorCode.SUCCESS, f'{result.failed_stage}: {result.error}'
+    route = result.route
+    assert route.georef.crs == UTM16N and route.georef.transform.tolist() == list(transform)
+    lat, lon = pyproj_latlon(UTM16N, transform, [t.x for t in route.targets],
+                             [t.y for t in route.targets])
+    targets = np.array([(t.latitude, t.longitude) for t in route.targets])
+    assert targets == pytest.approx(np.column_stack([lat, lon]), abs=1e-11)
+    path = np.array(path_to_latlon(route.path, (route.home.latitude, route.home.longitude)))
+    visited = targets[list(route.order)]
+    assert path[list(route.target_pose_index)] == pytest.approx(visited, abs=1e-8)
+    plan_file = next(f for f in result.output_files if f.endswith('mission.plan'))
+    items = [i['params'][4:6] for i in json.load(open(plan_file))['mission']['items']]
+    for lat_lon in visited:
+        assert any(item == pytest.approx(lat_lon, abs=1e-7) for item in items), lat_lon
+    assert os.path.getsize(os.path.join(os.path.dirname(plan_file), 'route.png')) > 10_000
 
 
 def test_a_nonsense_option_fails_the_mission_and_no_node_dies(graph, tmp_path):
