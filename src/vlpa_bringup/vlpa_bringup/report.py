@@ -5,6 +5,8 @@ import math
 import cv2
 import numpy as np
 from vlpa_bridge.qgc_files import atomic_write
+from vlpa_perception.errors import PerceptionError
+from vlpa_perception.raster import read_image
 from vlpa_perception.ros_image import image_from_msg
 from vlpa_planning.conversions import georef_from_msg, path_to_pixels, region_of
 
@@ -20,11 +22,13 @@ _ROW = 24
 
 def _tile(goal) -> np.ndarray:
     if goal.image_path:
-        bgr = cv2.imread(goal.image_path, cv2.IMREAD_COLOR)
-        if bgr is None:
-            raise ValueError(f'cannot read {goal.image_path}')
-        return bgr
-    return cv2.cvtColor(image_from_msg(goal.image), cv2.COLOR_RGB2BGR)
+        try:
+            rgb = read_image(goal.image_path)[0]
+        except PerceptionError as exc:
+            raise ValueError(exc.message) from exc
+    else:
+        rgb = image_from_msg(goal.image)
+    return cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR)
 
 
 def _pt(x: float, y: float) -> tuple[int, int]:
