@@ -4,7 +4,8 @@ string mission_id            # unique id, carried by every message of this missi
 string instruction           # natural-language instruction
 sensor_msgs/Image image      # the tile (rgb8 or bgr8); empty when image_path is given
 string image_path            # path to the tile on the graph's host, used when image is empty
-GeoReference georef          # tile geo-reference
+GeoReference georef          # tile geo-reference; empty (width_px 0): the image file's own
+                             # (GeoTIFF tags, world file), which a given one must agree with
 bool has_home                # false: home defaults to (10 %, 10 %) of the tile, as in the paper
 float64 home_lat             # WGS-84 degrees, when has_home
 float64 home_lon             # WGS-84 degrees, when has_home

@@ -3,7 +3,7 @@
 std_msgs/Header header       # stamp of creation; frame_id "map"
 string mission_id
 string instruction
-GeoReference georef
+GeoReference georef          # the one used: the request's, or the image file's own
 sensor_msgs/NavSatFix home   # take-off point; altitude AMSL, NaN when unknown (AMSL
                              # missions need it, see the bridge's home_alt_amsl_m)
 PointedObject[] targets      # objects to visit
