@@ -21,7 +21,7 @@ import os
 import queue
 import threading
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Callable
 
 os.environ['MAVLINK20'] = '1'
@@ -61,7 +61,8 @@ class LinkConfig:
     url: 'udpin:HOST:PORT', 'udpout:HOST:PORT', 'tcp:HOST:PORT', 'tcpin:HOST:PORT',
     'serial:DEVICE[:BAUD]' (also 'scheme://...'). convention: 'ardupilot' sends home as
     seq 0 and the mission items from seq 1; 'px4' sends the items from seq 0.
-    signing_key: 32 bytes or 64 hex characters; signing_key_file: a file holding either.
+    signing_key: 32 bytes or 64 hex characters; signing_key_file: a file holding either, which
+    only its owner may read or write (mode 600), else the link refuses it.
     With a key every outgoing message is signed and unsigned incoming ones are dropped unless
     accept_unsigned.
     """
@@ -78,7 +79,7 @@ class LinkConfig:
     retries: int = 5
     command_timeout_s: float = 1.5
     baud: int = 57600
-    signing_key: bytes | str | None = None
+    signing_key: bytes | str | None = field(default=None, repr=False)
     signing_key_file: str | None = None
     signing_link_id: int = 0
     accept_unsigned: bool = False   # with signing: also accept unsigned messages from the vehicle
@@ -216,10 +217,16 @@ def _load_signing_key(config: LinkConfig) -> bytes | None:
                               'give signing_key or signing_key_file, not both')
         try:
             with open(config.signing_key_file, 'rb') as handle:
+                mode = os.fstat(handle.fileno()).st_mode
                 key = handle.read()
         except OSError as exc:
             raise BridgeError(BridgeCode.FILE_ERROR,
                               f'signing key file {config.signing_key_file}: {exc}') from exc
+        if mode & 0o077:
+            raise BridgeError(BridgeCode.INVALID_INPUT,
+                              f'signing key file {config.signing_key_file} has mode '
+                              f'{mode & 0o777:o}: group and others must have no access '
+                              f'(chmod 600 {config.signing_key_file})')
         if len(key) != 32:
             key = key.strip()
     if key is None:
