@@ -19,7 +19,7 @@ from pathlib import Path
 import pytest
 import rclpy
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
-from rcl_interfaces.srv import SetParameters
+from rcl_interfaces.srv import GetParameters, ListParameters, SetParameters
 from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import NavSatFix
 from vlpa_interfaces.msg import ErrorCode, MissionOptions, MissionProgress, MissionStatus, Route
@@ -38,6 +38,7 @@ from vlpa_planning.geo import GeoReference  # noqa: E402
 from vlpa_planning.ros_common import LATCHED  # noqa: E402
 
 from bridge_helpers import Vehicle, free_udp_port  # noqa: E402
+from signing_vehicle import SigningVehicle  # noqa: E402
 
 SRC = Path(__file__).resolve().parents[2] / 'src'
 GEOREF = GeoReference(42.8845, -85.4235, 42.8775, -85.4143, 512, 512)
@@ -72,13 +73,14 @@ def make_route(mission_id: str, altitude_m: float = 60.0, code: int = ErrorCode.
 
 
 class Bridge:
-    """A bridge node process, a MAVSDK vehicle process, and a client node in this process."""
+    """A bridge node process, a vehicle (by default MAVSDK in its own process), and a client
+    node in this process."""
 
-    def __init__(self, tmp: Path, **params):
+    def __init__(self, tmp: Path, vehicle=None, **params):
         self.namespace = f'/bridge_t{uuid.uuid4().hex[:8]}'
         self.output_root = tmp / 'missions'
         self.log = tmp / 'bridge.log'
-        self.vehicle = Vehicle(free_udp_port())
+        self.vehicle = vehicle if vehicle is not None else Vehicle(free_udp_port())
         env = dict(os.environ)
         env['PYTHONPATH'] = os.pathsep.join(
             [str(SRC / 'vlpa_bridge'), str(SRC / 'vlpa_planning')]
@@ -137,6 +139,23 @@ class Bridge:
         future = client.call_async(request)
         rclpy.spin_until_future_complete(self.node, future, timeout_sec=TIMEOUT_S)
         assert future.done(), f'mission/{name}: no answer'
+        return future.result()
+
+    def parameters(self) -> dict:
+        """Every parameter of the bridge node: name -> ParameterValue."""
+        names = self._call_once(ListParameters, 'bridge/list_parameters',
+                                ListParameters.Request()).result.names
+        values = self._call_once(GetParameters, 'bridge/get_parameters',
+                                 GetParameters.Request(names=names)).values
+        return dict(zip(names, values))
+
+    def _call_once(self, kind, name: str, request):
+        client = self.node.create_client(kind, name)
+        assert client.wait_for_service(timeout_sec=TIMEOUT_S), f'{name} not served'
+        future = client.call_async(request)
+        rclpy.spin_until_future_complete(self.node, future, timeout_sec=TIMEOUT_S)
+        self.node.destroy_client(client)
+        assert future.done(), f'{name}: no answer'
         return future.result()
 
     def set_parameter(self, name: str, value: bool) -> None:
@@ -529,3 +548,29 @@ def test_ardupilot_auto_upload_and_home_at_seq_zero(ros, tmp_path):
         assert progress[-1].current_seq == status.item_count
     finally:
         bridge.close()
+
+
+def test_a_signed_link_reads_its_key_from_a_file_and_shows_it_nowhere(ros, tmp_path):
+    """The node takes only the key file's path; its upload is signed (the vehicle verifies
+    every frame), and neither its parameters nor its log hold the key."""
+    key = os.urandom(32)
+    key_path = tmp_path / 'signing.key'
+    descriptor = os.open(key_path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+    with os.fdopen(descriptor, 'w') as handle:
+        handle.write(key.hex())
+    vehicle = SigningVehicle(free_udp_port(), key)
+    bridge = Bridge(tmp_path, vehicle=vehicle, firmware='px4', signing_key_file=str(key_path))
+    try:
+        response = bridge.call('upload', UploadMission.Request(route=make_route('signed')))
+        assert response.error.code == ErrorCode.SUCCESS, response.error.message
+        assert len(vehicle.mission) == response.item_count > 0
+        assert vehicle.dropped == []
+        assert vehicle.signing.goodsig_count == len(vehicle.accepted)
+        parameters = bridge.parameters()
+    finally:
+        bridge.close()
+    assert parameters['signing_key_file'].string_value == str(key_path)
+    shown = str(parameters) + bridge.log.read_text()
+    assert 'MAVLink link on' in shown
+    for form in (key.hex(), key.hex().upper(), repr(key)[2:-1]):
+        assert form not in shown

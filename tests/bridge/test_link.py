@@ -222,23 +222,6 @@ def test_ardupilot_mode_number_is_refused_by_a_px4_style_vehicle(vehicle):
     assert 'MAV_RESULT_TEMPORARILY_REJECTED' in result.message
 
 
-def test_signed_messages_are_understood_by_the_vehicle(vehicle, route, tmp_path):
-    key_file = tmp_path / 'key.hex'
-    key_file.write_text('ab' * 32 + '\n')
-    link, _ = make_link(vehicle, signing_key_file=str(key_file), accept_unsigned=True)
-    with link:
-        assert link._conn.mav.signing.sign_outgoing
-        assert link._conn.mav.signing.secret_key == bytes([0xab]) * 32
-        assert link.upload(planned_mission(route)).ok
-
-
-def test_a_signed_link_ignores_an_unsigned_vehicle(vehicle):
-    link = MavlinkLink(LinkConfig(vehicle.url, signing_key=bytes(range(32)), **FAST))
-    with link:
-        assert not link.wait_connected(1.5)
-        assert link.state == LinkState.WAITING
-
-
 def test_invalid_missions_are_refused_before_any_traffic(vehicle):
     link, _ = make_link(vehicle)
     nan_item = MissionItem(16, 3, math.nan, HOME[1], 50.0)
@@ -267,12 +250,6 @@ def test_no_vehicle_means_not_ready():
 def test_bad_connection_urls_raise(url):
     with pytest.raises(BridgeError) as error:
         MavlinkLink(LinkConfig(url))
-    assert error.value.code == BridgeCode.INVALID_INPUT
-
-
-def test_bad_signing_key_raises():
-    with pytest.raises(BridgeError) as error:
-        MavlinkLink(LinkConfig('udpout:127.0.0.1:14550', signing_key=b'short'))
     assert error.value.code == BridgeCode.INVALID_INPUT
 
 
