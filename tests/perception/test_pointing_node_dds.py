@@ -403,15 +403,19 @@ def test_transformers_backend_through_the_node(node_under_test, tile, tmp_path, 
 
 
 def _parse_until_loaded(node, process, log, text, timeout=40.0):
-    clients = {'parse': node.create_client(ParseInstruction, 'parse_instruction')}
-    assert clients['parse'].wait_for_service(timeout_sec=20.0), log.read_text()
+    """Parse until the parser has loaded. A request is asked again when its answer does not
+    come: a service that takes a request before it has discovered the client's response
+    reader cannot send the answer (Fast DDS logs "failed to send response"; seen under load)."""
+    client = node.create_client(ParseInstruction, 'parse_instruction')
+    assert client.wait_for_service(timeout_sec=20.0), log.read_text()
     deadline = time.monotonic() + timeout
     while True:
-        response = _call((node, clients, process, log), 'parse',
-                         ParseInstruction.Request(instruction=text))
-        if response.error.code != ErrorCode.NOT_READY:
-            return response
-        assert time.monotonic() < deadline, log.read_text()
+        future = client.call_async(ParseInstruction.Request(instruction=text))
+        rclpy.spin_until_future_complete(node, future, timeout_sec=5.0)
+        assert process.poll() is None, f'the node died:\n{log.read_text()}'
+        if future.done() and future.result().error.code != ErrorCode.NOT_READY:
+            return future.result()
+        assert time.monotonic() < deadline, f'parse: no answer:\n{log.read_text()}'
         time.sleep(0.3)
 
 
@@ -424,7 +428,8 @@ def test_llm_instruction_parser_through_the_node(node_under_test, tile, tmp_path
     server = StandInServer()
     reply = ('{"targets": ["houses"], "obstacles": ["lakes"], "altitude_m": 70, '
              '"fly_around": true, "return_home": true, "land": false}')
-    server.replies = [(200, {'choices': [{'message': {'content': reply}}]})]
+    # one reply per parse that may be asked again (see _parse_until_loaded)
+    server.replies = [(200, {'choices': [{'message': {'content': reply}}]})] * 3
     params = ([f'remote_url:={server.url}', 'model:=molmo-7b'] if parser == 'remote_llm'
               else ['instruction_model:=' + str(tmp_path / 'absent')])
     namespace = f'/pt{uuid.uuid4().hex[:8]}'
