@@ -9,6 +9,8 @@ import threading
 import time
 from pathlib import Path
 
+from vlpa_bridge.wire import WireItem
+
 VEHICLE_SCRIPT = Path(__file__).with_name('vehicle_sim.py')
 _ports_used = set()
 
@@ -58,6 +60,14 @@ class Vehicle:
                 return event
         raise AssertionError(f'vehicle sent no {name!r} event within {timeout} s; '
                              f'events: {[e["event"] for e in self.events]}')
+
+    def mission(self) -> list[WireItem] | None:
+        """The mission the vehicle last took whole, or None."""
+        taken = [e for e in self.events if e['event'] == 'mission' and e['result'] == 'SUCCESS']
+        if not taken:
+            return None
+        return [WireItem(*(item[name] for name in WireItem._fields))
+                for item in taken[-1]['items']]
 
     def command(self, text: str) -> None:
         self.process.stdin.write(text + '\n')
