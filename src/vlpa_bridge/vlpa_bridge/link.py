@@ -21,7 +21,7 @@ import os
 import queue
 import threading
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Callable
 
 os.environ['MAVLINK20'] = '1'
@@ -597,26 +597,63 @@ class MavlinkLink:
             resend = (lambda it=item: send_item(it))
             tries = 1
 
-    def download(self) -> DownloadResult:
-        """Read the vehicle's mission (MISSION_REQUEST_LIST) as MISSION_ITEM_INT items."""
+    def download(self, *, timeout_s: float = 0.0) -> DownloadResult:
+        """Read the vehicle's mission (MISSION_REQUEST_LIST) as MISSION_ITEM_INT items.
+
+        timeout_s > 0: a download not done by then is cancelled and answered TIMEOUT.
+        """
+        started = time.monotonic()
         with self._operation() as not_ready:
             if not_ready is not None:
                 return DownloadResult(*not_ready)
-            return self._download()
+            return self._download(started + timeout_s if timeout_s > 0 else math.inf)
 
-    def _download(self) -> DownloadResult:
+    def _download(self, deadline: float = math.inf) -> DownloadResult:
+        """MISSION_REQUEST_LIST -> MISSION_COUNT, then MISSION_REQUEST_INT for each item in
+        order, each request retried; SUCCESS only when one pass read every item.
+
+        A pass that fails (a count or an item still does not come, or the vehicle ends it with
+        an error) is cancelled (MISSION_ACK OPERATION_CANCELLED) and the download starts again,
+        at most `retries` times and not past `deadline`: the vehicle may have ended its side or
+        be stuck in it (MAVSDK ends it ~1.5 s after the last request and ignores list requests
+        until then, or until cancelled). Every pass asks from seq 0 again, as some vehicles
+        (MAVSDK) answer requests in order only.
+        """
+        ts, tc = self._targets()
+        passes = self.config.retries + 1
+        for attempt in range(1, passes + 1):
+            result = self._download_pass(deadline)
+            if result.ok:
+                self._send(self._conn.mav.mission_ack_send, ts, tc, _mav.MAV_MISSION_ACCEPTED,
+                           _MISSION_TYPE)
+                if attempt > 1:
+                    return replace(result, message=f'{result.message} ({attempt} passes)')
+                return result
+            self._send(self._conn.mav.mission_ack_send, ts, tc,
+                       _mav.MAV_MISSION_OPERATION_CANCELLED, _MISSION_TYPE)
+            if self.state == LinkState.LOST or self._stop.is_set():
+                return result
+            if time.monotonic() >= deadline:
+                return DownloadResult(BridgeCode.TIMEOUT, 'download cancelled at its time limit '
+                                      f'after {attempt} passes, the last: {result.message}')
+        return replace(result, message=f'{result.message}, in each of {passes} passes')
+
+    def _download_pass(self, deadline: float) -> DownloadResult:
         ts, tc = self._targets()
         mav = self._conn.mav
         count_msg = self._request(lambda: self._send(mav.mission_request_list_send, ts, tc,
-                                                     _MISSION_TYPE), ('MISSION_COUNT',))
+                                                     _MISSION_TYPE), ('MISSION_COUNT',),
+                                  deadline=deadline)
         if count_msg is None:
             return DownloadResult(*self._no_reply('MISSION_COUNT', self.config.retries + 1))
         items = []
         for seq in range(count_msg.count):
+            # an ACCEPTED ack here is a late or repeated one of the upload, not an answer
             msg = self._request(
                 lambda s=seq: self._send(mav.mission_request_int_send, ts, tc, s, _MISSION_TYPE),
                 ('MISSION_ITEM_INT', 'MISSION_ACK'),
-                accept=lambda m, s=seq: m.get_type() == 'MISSION_ACK' or m.seq == s)
+                accept=lambda m, s=seq: m.seq == s if m.get_type() == 'MISSION_ITEM_INT'
+                else m.type != _mav.MAV_MISSION_ACCEPTED, deadline=deadline)
             if msg is None:
                 return DownloadResult(*self._no_reply(f'item {seq}', self.config.retries + 1))
             if msg.get_type() == 'MISSION_ACK':
@@ -626,13 +663,16 @@ class MavlinkLink:
             items.append(WireItem(msg.seq, msg.frame, msg.command, msg.autocontinue,
                                   msg.param1, msg.param2, msg.param3, msg.param4,
                                   msg.x, msg.y, msg.z))
-        self._send(mav.mission_ack_send, ts, tc, _mav.MAV_MISSION_ACCEPTED, _MISSION_TYPE)
         return DownloadResult(BridgeCode.SUCCESS, f'{len(items)} items', tuple(items))
 
-    def _request(self, send: Callable[[], None], kinds: tuple[str, ...], accept=None):
+    def _request(self, send: Callable[[], None], kinds: tuple[str, ...], accept=None,
+                 deadline: float = math.inf):
         for _ in range(self.config.retries + 1):
+            remaining = deadline - time.monotonic()
+            if remaining <= 0:
+                break
             send()
-            msg = self._wait_reply(kinds, self.config.item_timeout_s, accept)
+            msg = self._wait_reply(kinds, min(self.config.item_timeout_s, remaining), accept)
             if msg is not None or self.state == LinkState.LOST:
                 return msg
         return None
