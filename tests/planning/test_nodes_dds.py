@@ -64,6 +64,19 @@ def _start(module: str, namespace: str, log: Path, params=()) -> subprocess.Pope
                                 stderr=subprocess.STDOUT, env=env)
 
 
+def _stop(procs: dict) -> None:
+    """SIGINT every node still running, then wait for each (killed after 10 s)."""
+    for proc in procs.values():
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGINT)
+    for proc in procs.values():
+        try:
+            proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+
+
 def _wait_ready(node, procs: dict, logs: Path) -> None:
     """Until both nodes serve (they create their services after warming up): a scene
     published before a node started would be latched history, which it works on only for
@@ -95,15 +108,7 @@ def nodes(tmp_path_factory):
     yield node, scene_pub, procs, logs
     node.destroy_node()
     rclpy.shutdown()
-    for proc in procs.values():
-        if proc.poll() is None:
-            proc.send_signal(signal.SIGINT)
-    for proc in procs.values():
-        try:
-            proc.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
+    _stop(procs)
 
 
 def _polygon(points) -> Polygon:
@@ -389,14 +394,7 @@ def open_tour_nodes(nodes, tmp_path_factory):
     scene_pub = client.create_publisher(Scene, 'scene', LATCHED)
     yield client, scene_pub, procs, logs
     client.destroy_node()
-    for proc in procs.values():
-        proc.send_signal(signal.SIGINT)
-    for proc in procs.values():
-        try:
-            proc.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
+    _stop(procs)
 
 
 def _crosses(mask: np.ndarray, a, b) -> bool:
