@@ -54,6 +54,7 @@ LEGS_PX = [[HOME_PX, (180.0, 60.0), TARGETS_PX[1]],
 LINK_TIMEOUT_S = 1.5
 FAST = dict(link_timeout_s=LINK_TIMEOUT_S, item_timeout_s=0.5, command_timeout_s=0.4, retries=2)
 TIMEOUT_S = 15.0
+LOST_RESPONSE = 'failed to send response'
 
 
 def make_route(mission_id: str, altitude_m: float = 60.0, code: int = ErrorCode.SUCCESS,
@@ -135,12 +136,21 @@ class Bridge:
             rclpy.spin_once(self.node, timeout_sec=0.05)
 
     def call(self, name: str, request):
+        """Call mission/NAME. Asked once more when the answer was lost: a service that takes a
+        request before it has discovered the client's response reader cannot send the answer
+        (rclpy warns "failed to send response"; seen on a just-started bridge under load)."""
         client = self.clients[name]
         assert client.wait_for_service(timeout_sec=TIMEOUT_S), f'mission/{name} not served'
-        future = client.call_async(request)
-        rclpy.spin_until_future_complete(self.node, future, timeout_sec=TIMEOUT_S)
-        assert future.done(), f'mission/{name}: no answer'
-        return future.result()
+        for _ in range(2):
+            lost_before = self.log.read_text().count(LOST_RESPONSE)
+            future = client.call_async(request)
+            rclpy.spin_until_future_complete(self.node, future, timeout_sec=TIMEOUT_S)
+            if future.done():
+                return future.result()
+            log = self.log.read_text()
+            if log.count(LOST_RESPONSE) == lost_before:
+                break
+        raise AssertionError(f'mission/{name}: no answer; bridge log:\n{log[-3000:]}')
 
     def parameters(self) -> dict:
         """Every parameter of the bridge node: name -> ParameterValue."""
@@ -171,14 +181,17 @@ class Bridge:
 
     def close(self) -> None:
         self.node.destroy_node()
-        if self.process.poll() is None:
-            self.process.send_signal(signal.SIGINT)
-            try:
-                self.process.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                self.process.kill()
-                self.process.wait()
-        self.vehicle.stop()
+        try:
+            if self.process.poll() is None:
+                self.process.send_signal(signal.SIGINT)
+                try:
+                    self.process.wait(timeout=10)
+                except subprocess.TimeoutExpired:
+                    self.process.kill()
+                    self.process.wait()
+                    raise AssertionError('the bridge did not stop within 10 s of SIGINT')
+        finally:
+            self.vehicle.stop()
 
 
 @pytest.fixture(scope='module')

@@ -172,6 +172,7 @@ def test_a_killed_node_is_restarted_and_serves_again(graph):
 
 
 def test_sigterm_stops_everything_within_10_s(graph):
+    """Every node stops on the supervisor's SIGINT, none needs a SIGTERM or SIGKILL."""
     _ns, _node, up, log = graph
     pids = list(children(up.pid))
     assert len(pids) == len(NODES)
@@ -182,3 +183,4 @@ def test_sigterm_stops_everything_within_10_s(graph):
         assert time.monotonic() < deadline, 'nodes left behind'
         time.sleep(0.1)
     assert up.returncode == 0, log.read_text()
+    assert 'did not stop' not in log.read_text(), log.read_text()

@@ -162,15 +162,18 @@ class Supervisor:
 
     def stop(self, timeout_s: float = 8.0) -> None:
         """SIGINT every node, then SIGTERM, then SIGKILL, within `timeout_s` in all."""
-        alive = [c.process for c in self._children if c.process and c.process.poll() is None]
+        alive = [c for c in self._children if c.process and c.process.poll() is None]
         for sig, share in ((signal.SIGINT, 0.6), (signal.SIGTERM, 0.3), (signal.SIGKILL, 0.1)):
-            for process in alive:
-                if process.poll() is None:
-                    process.send_signal(sig)
+            for child in alive:
+                if child.process.poll() is None:
+                    if sig != signal.SIGINT:
+                        log.warning('node %s did not stop; sending %s', child.spec.name,
+                                    signal.Signals(sig).name)
+                    child.process.send_signal(sig)
             deadline = time.monotonic() + timeout_s * share
-            while time.monotonic() < deadline and any(p.poll() is None for p in alive):
+            while time.monotonic() < deadline and any(c.process.poll() is None for c in alive):
                 time.sleep(0.05)
-            alive = [p for p in alive if p.poll() is None]
+            alive = [c for c in alive if c.process.poll() is None]
             if not alive:
                 break
         for child in self._children:

@@ -1,6 +1,8 @@
 """What every vlpa node shares: how it runs, the latched QoS, how it subscribes to a pipeline
 topic, the planning grid parameters, how a failing stage becomes its error code."""
+import contextlib
 import signal
+import socket
 import threading
 import time
 import traceback
@@ -81,26 +83,54 @@ def spin(node_class, args=None, threads: int = 1) -> None:
             node.before_shutdown()
         rclpy.try_shutdown()
 
-    def on_signal(_signum, _frame):
-        # Not in the handler itself: the executor must keep spinning to send what the node
-        # answers before it stops.
-        threading.Thread(target=stop, daemon=True).start()
-    for signum in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(signum, on_signal)
+    with _on_stop_signal(stop):
+        try:
+            node = node_class()
+            executor = MultiThreadedExecutor(num_threads=threads) if threads > 1 else \
+                SingleThreadedExecutor()
+            executor.add_node(node)
+            executor.spin()
+        except (KeyboardInterrupt, ExternalShutdownException):
+            pass
+        finally:
+            if executor is not None:
+                executor.shutdown()
+            if node is not None:
+                node.destroy_node()
+            rclpy.try_shutdown()
+
+
+@contextlib.contextmanager
+def _on_stop_signal(stop):
+    """Call stop() in a thread of its own at the first SIGINT or SIGTERM.
+
+    Python runs a signal handler only when the main thread is back in the interpreter, and the
+    executor's main thread can wait in rcl_wait indefinitely (a node without timers did not stop
+    on Ctrl-C). The interpreter's C handler also writes the signal to a wakeup fd at once; a
+    thread waiting on that fd calls stop(), and the executor keeps spinning to send what the
+    node answers before it stops."""
+    receiver, sender = socket.socketpair()
+    sender.setblocking(False)
+    previous = {signum: signal.signal(signum, lambda _signum, _frame: None)
+                for signum in (signal.SIGINT, signal.SIGTERM)}
+    previous_fd = signal.set_wakeup_fd(sender.fileno(), warn_on_full_buffer=False)
+
+    def wait_for_signal():
+        try:
+            if receiver.recv(1):
+                stop()
+        except OSError:   # closed: the node ended without a signal
+            pass
+    threading.Thread(target=wait_for_signal, name='stop-signal', daemon=True).start()
     try:
-        node = node_class()
-        executor = MultiThreadedExecutor(num_threads=threads) if threads > 1 else \
-            SingleThreadedExecutor()
-        executor.add_node(node)
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
+        yield
     finally:
-        if executor is not None:
-            executor.shutdown()
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+        signal.set_wakeup_fd(previous_fd)
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
+        sender.close()
+        receiver.shutdown(socket.SHUT_RDWR)
+        receiver.close()
 
 
 def declare_grid_parameters(node: Node) -> None:
