@@ -1,12 +1,20 @@
-"""A MAVLink 2 vehicle for the signing tests: pymavlink on udpin, in a thread of the test.
+"""A MAVLink 2 vehicle for the signing and storage tests: pymavlink on udpin, in a thread of
+the test.
 
-MAVSDK has no message signing; this vehicle does, with pymavlink's own verification: given a
-key it signs what it sends and refuses every frame that is unsigned, signed with another key or
-replayed (a timestamp not above the last one of its stream), so such frames never reach the
-mission protocol below. It sends heartbeats as an autopilot, takes uploads (MISSION_COUNT ->
-MISSION_REQUEST_INT per seq -> MISSION_ACK, the mission replaced only when every item came),
-answers downloads (MISSION_REQUEST_LIST -> MISSION_COUNT, MISSION_REQUEST_INT -> item) and
-MISSION_CLEAR_ALL, and records what it accepted and what pymavlink dropped.
+MAVSDK has no message signing and stores every item as it came; this vehicle signs, with
+pymavlink's own verification: given a key it signs what it sends and refuses every frame that is
+unsigned, signed with another key or replayed (a timestamp not above the last one of its
+stream), so such frames never reach the mission protocol below. It sends heartbeats as an
+ArduPilot or PX4 autopilot, takes uploads (MISSION_COUNT -> MISSION_REQUEST_INT per seq ->
+MISSION_ACK, the mission replaced only when every item came), answers downloads
+(MISSION_REQUEST_LIST -> MISSION_COUNT, MISSION_REQUEST_INT -> item) and MISSION_CLEAR_ALL, and
+records what it accepted and what pymavlink dropped.
+
+As 'ardupilot' it keeps what ArduPilot's AP_Mission is documented to keep (its
+mavlink_int_to_mission_cmd / mission_cmd_to_mavlink_int, and the Copter mission command list):
+seq 0 is its own home, whatever was sent; no param2-4 of NAV_WAYPOINT, NAV_TAKEOFF, NAV_LAND;
+altitudes in whole centimetres; LOITER_TURNS' turns and radius as whole numbers; frames read
+back without the _INT suffix. As 'px4' it keeps every item as sent.
 """
 
 import os
@@ -20,6 +28,14 @@ from vlpa_bridge.wire import WireItem  # noqa: E402
 
 _mav = mavutil.mavlink
 _MISSION = _mav.MAV_MISSION_TYPE_MISSION
+_AUTOPILOTS = {'ardupilot': _mav.MAV_AUTOPILOT_ARDUPILOTMEGA, 'px4': _mav.MAV_AUTOPILOT_PX4}
+_NO_P2_P4 = (_mav.MAV_CMD_NAV_WAYPOINT, _mav.MAV_CMD_NAV_TAKEOFF, _mav.MAV_CMD_NAV_LAND)
+_WITHOUT_INT = {_mav.MAV_FRAME_GLOBAL_INT: _mav.MAV_FRAME_GLOBAL,
+                _mav.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT: _mav.MAV_FRAME_GLOBAL_RELATIVE_ALT,
+                _mav.MAV_FRAME_GLOBAL_TERRAIN_ALT_INT: _mav.MAV_FRAME_GLOBAL_TERRAIN_ALT}
+# Its own home (seq 0 as 'ardupilot'): far from any mission a test sends.
+VEHICLE_HOME = WireItem(0, _mav.MAV_FRAME_GLOBAL, _mav.MAV_CMD_NAV_WAYPOINT, 1, 0.0, 0.0, 0.0,
+                        0.0, 473977420, 85455940, 488.0)
 HEARTBEAT_PERIOD_S = 0.25
 REQUEST_TIMEOUT_S = 0.25
 REQUEST_RETRIES = 5
@@ -28,8 +44,11 @@ REQUEST_RETRIES = 5
 class SigningVehicle:
     """The vehicle on udpin:127.0.0.1:PORT; `url` is what a ground station connects to."""
 
-    def __init__(self, port: int, key: bytes | None = None, system: int = 1, component: int = 1):
+    def __init__(self, port: int, key: bytes | None = None, system: int = 1, component: int = 1,
+                 firmware: str = 'ardupilot'):
         self.port = port
+        self.firmware = firmware
+        self._autopilot = _AUTOPILOTS[firmware]
         self.url = f'udpout:127.0.0.1:{port}'
         self.system = system
         self.conn = mavutil.mavlink_connection(f'udpin:127.0.0.1:{port}', source_system=system,
@@ -70,8 +89,7 @@ class SigningVehicle:
         while not self._stop.is_set():
             now = time.monotonic()
             if now >= next_heartbeat:
-                self.conn.mav.heartbeat_send(_mav.MAV_TYPE_QUADROTOR,
-                                             _mav.MAV_AUTOPILOT_ARDUPILOTMEGA, 0, 0,
+                self.conn.mav.heartbeat_send(_mav.MAV_TYPE_QUADROTOR, self._autopilot, 0, 0,
                                              _mav.MAV_STATE_STANDBY)
                 next_heartbeat = now + HEARTBEAT_PERIOD_S
             if self._incoming is not None and now - self._requested_at > REQUEST_TIMEOUT_S:
@@ -139,6 +157,20 @@ class SigningVehicle:
         self.conn.mav.mission_request_int_send(*self._partner, len(self._incoming), _MISSION)
 
     def _finish_upload(self) -> None:
-        self.mission = tuple(self._incoming)
+        self.mission = tuple(self._incoming) if self.firmware == 'px4' else \
+            tuple(_as_ardupilot_keeps(item) for item in self._incoming)
         self._incoming = None
         self.conn.mav.mission_ack_send(*self._partner, _mav.MAV_MISSION_ACCEPTED, _MISSION)
+
+
+def _as_ardupilot_keeps(item: WireItem) -> WireItem:
+    if item.seq == 0:
+        return VEHICLE_HOME
+    kept = item._replace(frame=_WITHOUT_INT.get(item.frame, item.frame),
+                         z=round(item.z * 100.0) / 100.0)
+    if item.command in _NO_P2_P4:
+        return kept._replace(param2=0.0, param3=0.0, param4=0.0)
+    if item.command == _mav.MAV_CMD_NAV_LOITER_TURNS:
+        return kept._replace(param1=float(min(255, int(item.param1))), param2=0.0,
+                             param3=float(int(item.param3)), param4=0.0)
+    return kept

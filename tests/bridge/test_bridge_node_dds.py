@@ -29,6 +29,7 @@ from vlpa_interfaces.srv import ClearMission, StartMission, UploadMission
 os.environ['MAVLINK20'] = '1'
 from pymavlink import mavutil, mavwp  # noqa: E402
 
+from vlpa_bridge.builder import ORBIT_WAYPOINTS_PER_TURN  # noqa: E402
 from vlpa_bridge.mission import (MAV_CMD_NAV_LOITER_TURNS, MAV_CMD_NAV_RETURN_TO_LAUNCH,  # noqa
                                  MAV_CMD_NAV_TAKEOFF, MAV_CMD_NAV_WAYPOINT)
 from vlpa_bridge.qgc_files import read_plan, read_waypoints, write_waypoints  # noqa: E402
@@ -256,7 +257,10 @@ def test_a_refined_route_becomes_files_and_nothing_is_uploaded(px4):
     assert fence[0] == pytest.approx([GEOREF.nw_lat, GEOREF.nw_lon])
     assert fence[2] == pytest.approx([GEOREF.se_lat, GEOREF.se_lon])
     items = plan['mission']['items']
-    assert len(items) == status.item_count == len(route.path.poses) + 1
+    # take-off, the path after home with each target an orbit of waypoints (PX4), RTL
+    per_orbit = ORBIT_WAYPOINTS_PER_TURN + 1
+    assert len(items) == status.item_count == \
+        1 + len(route.path.poses) - 1 + len(ORDER) * (per_orbit - 1) + 1
 
     loader = mavwp.MAVWPLoader()
     assert loader.load(status.waypoints_file) == status.item_count + 1
@@ -264,14 +268,14 @@ def test_a_refined_route_becomes_files_and_nothing_is_uploaded(px4):
     assert (rows[0].x, rows[0].y) == pytest.approx(home, abs=1e-8)
     assert (rows[1].command, rows[1].z) == (MAV_CMD_NAV_TAKEOFF, 60.0)
     assert rows[-1].command == MAV_CMD_NAV_RETURN_TO_LAUNCH
-    orbits = [w for w in rows if w.command == MAV_CMD_NAV_LOITER_TURNS]
-    assert [c for w in orbits for c in (w.x, w.y)] == pytest.approx(
-        [c for i in ORDER for c in GEOREF.pixel_to_latlon(*TARGETS_PX[i])], abs=1e-8)
-    assert all((w.param1, w.param3, w.z) == (1.0, 20.0, 60.0) for w in orbits)
-    # each row between take-off and RTL is one pose of the path (home first)
-    assert len(rows) - 3 == len(route.path.poses) - 1
-    assert all(w.command in (MAV_CMD_NAV_WAYPOINT, MAV_CMD_NAV_LOITER_TURNS)
-               for w in rows[2:-1])
+    assert all((w.command, w.z) == (MAV_CMD_NAV_WAYPOINT, 60.0) for w in rows[2:-1])
+    # the orbit of the target at pose p starts at row 2 + (p - 1) + the earlier orbits' rows
+    for done, pose in enumerate(route.target_pose_index):
+        start = 2 + pose - 1 + done * (per_orbit - 1)
+        circle = rows[start:start + per_orbit - 1]
+        centre = (sum(w.x for w in circle) / len(circle), sum(w.y for w in circle) / len(circle))
+        assert centre == pytest.approx(GEOREF.pixel_to_latlon(*TARGETS_PX[ORDER[done]]),
+                                       abs=1e-6)
 
     px4.spin_for(1.0)
     assert not [s for s in px4.statuses if s.mission_id == 'tour'
@@ -638,7 +642,7 @@ def test_a_signed_link_reads_its_key_from_a_file_and_shows_it_nowhere(ros, tmp_p
     descriptor = os.open(key_path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
     with os.fdopen(descriptor, 'w') as handle:
         handle.write(key.hex())
-    vehicle = SigningVehicle(free_udp_port(), key)
+    vehicle = SigningVehicle(free_udp_port(), key, firmware='px4')
     bridge = Bridge(tmp_path, vehicle=vehicle, firmware='px4', signing_key_file=str(key_path))
     try:
         response = bridge.call('upload', UploadMission.Request(route=make_route('signed')))

@@ -3,9 +3,10 @@
 import math
 
 import pytest
+from geographiclib.geodesic import Geodesic
 
-from vlpa_bridge.builder import (MissionOptions, build_mission, geofence_from_bounds,
-                                 validate_mission)
+from vlpa_bridge.builder import (ORBIT_WAYPOINTS_PER_TURN, MissionOptions, build_mission,
+                                 geofence_from_bounds, validate_mission)
 from vlpa_bridge.errors import BridgeCode, BridgeError
 from vlpa_bridge.mission import (MAV_CMD_NAV_LAND, MAV_CMD_NAV_LOITER_TURNS,
                                  MAV_CMD_NAV_RETURN_TO_LAUNCH, MAV_CMD_NAV_TAKEOFF,
@@ -39,6 +40,32 @@ def test_fly_around_return_and_land():
     assert (land.lat, land.lon, land.alt, land.frame) == (*HOME, 0.0, 3)
     assert (mission.home_lat, mission.home_lon, mission.home_alt_amsl) == (*HOME, 259.0)
     assert all(math.isnan(item.params[3]) for item in (takeoff, via, land))
+
+
+def test_px4_orbits_are_waypoints_on_the_circle_entered_from_the_approach_side():
+    """PX4 multicopters fly no NAV_LOITER_TURNS: each orbit is waypoints on its circle,
+    checked here with geodesic distances and bearings (geographiclib), not the builder's own
+    spherical offsets."""
+    options = MissionOptions(fly_around=True, orbit_radius_m=25.0, orbit_turns=1.5,
+                             firmware='px4')
+    mission = build_mission(HOME, ROUTE, [1, 3], options)
+    assert MAV_CMD_NAV_LOITER_TURNS not in commands(mission)
+    per_orbit = round(1.5 * ORBIT_WAYPOINTS_PER_TURN) + 1
+    assert len(mission.items) == 1 + per_orbit + 1 + per_orbit + 1 + 1
+    for start, centre, came_from in ((1, TARGET_A, HOME), (2 + per_orbit, TARGET_B, VIA)):
+        orbit = mission.items[start:start + per_orbit]
+        bearings = []
+        for item in orbit:
+            line = Geodesic.WGS84.Inverse(*centre, item.lat, item.lon)
+            assert line['s12'] == pytest.approx(25.0, rel=0.005)
+            bearings.append(line['azi1'])
+        steps = [(b - a) % 360.0 for a, b in zip(bearings, bearings[1:])]
+        assert steps == pytest.approx([360.0 / ORBIT_WAYPOINTS_PER_TURN] * (per_orbit - 1),
+                                      abs=0.2)   # clockwise, one and a half turns
+        towards = Geodesic.WGS84.Inverse(*centre, *came_from)['azi1']
+        assert (bearings[0] - towards + 180.0) % 360.0 - 180.0 == pytest.approx(0.0, abs=0.2)
+        assert all(item.command == MAV_CMD_NAV_WAYPOINT and item.alt == 100.0
+                   for item in orbit)
 
 
 def test_waypoints_per_target_and_rtl_without_land():

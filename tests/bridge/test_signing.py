@@ -39,8 +39,8 @@ def mission(rows: int = 11, per_row: int = 10):
 
 
 def holds(vehicle: SigningVehicle, sent) -> bool:
-    """The vehicle holds exactly `sent` (every item, home included, as float32 on the wire)."""
-    return compare_wire(to_wire(sent), list(vehicle.mission), 'px4') is None
+    """The vehicle (an ArduPilot) holds `sent` as ArduPilot keeps it."""
+    return compare_wire(to_wire(sent), list(vehicle.mission), 'ardupilot') is None
 
 
 def connected_link(url: str, **config) -> MavlinkLink:

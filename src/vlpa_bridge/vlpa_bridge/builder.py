@@ -50,6 +50,11 @@ _FLIGHT_COMMANDS = frozenset((
     MAV_CMD_NAV_LOITER_TO_ALT, MAV_CMD_NAV_SPLINE_WAYPOINT, MAV_CMD_NAV_VTOL_TAKEOFF))
 _LANDING_COMMANDS = frozenset((MAV_CMD_NAV_LAND, MAV_CMD_NAV_VTOL_LAND))
 _KEEP_YAW = math.nan  # PX4 reads yaw 0 as "face north"; NaN keeps the current heading
+# PX4's mission mode flies no NAV_LOITER_TURNS on multicopters (not among the commands of
+# https://docs.px4.io/main/en/flight_modes_mc/mission.html#mission-commands; reported rejected or
+# ignored, no SITL here to check): a PX4 orbit is flown as waypoints on the circle instead.
+ORBIT_WAYPOINTS_PER_TURN = 12
+_EARTH_RADIUS_M = 6371008.8
 
 
 @dataclass(frozen=True)
@@ -168,8 +173,9 @@ def build_mission(home_latlon: tuple[float, float], route_latlon: Sequence[tuple
     """The mission flying `route_latlon` (home first and, when returning, last, optional).
 
     Take-off at home to the take-off altitude; every route vertex is a waypoint, except the
-    vertices listed in `target_route_indices`, which become an orbit (NAV_LOITER_TURNS) when
-    `options.fly_around` and a waypoint otherwise; then the ending described on MissionOptions.
+    vertices listed in `target_route_indices`, which become an orbit when `options.fly_around`
+    (NAV_LOITER_TURNS; on PX4 waypoints on the circle, see orbit_waypoints) and a waypoint
+    otherwise; then the ending described on MissionOptions.
     Raises BridgeError (INVALID_INPUT, LIMIT_VIOLATION) instead of building a bad mission.
     """
     _check_options(options)
@@ -205,7 +211,14 @@ def build_mission(home_latlon: tuple[float, float], route_latlon: Sequence[tuple
     first = 1 if _same_place(route[0], home) and 0 not in targets else 0
     for i in range(first, len(route)):
         lat, lon = route[i]
-        if i in targets and options.fly_around:
+        if i in targets and options.fly_around and options.firmware == 'px4':
+            approach = route[i - 1] if i > 0 else home
+            items.extend(MissionItem(MAV_CMD_NAV_WAYPOINT, frame, *point, alt,
+                                     (0.0, 0.0, 0.0, _KEEP_YAW))
+                         for point in orbit_waypoints((lat, lon), approach,
+                                                      options.orbit_radius_m,
+                                                      options.orbit_turns))
+        elif i in targets and options.fly_around:
             params = (float(options.orbit_turns), 0.0, float(options.orbit_radius_m), 0.0)
             items.append(MissionItem(MAV_CMD_NAV_LOITER_TURNS, frame, lat, lon, alt, params))
         else:
@@ -222,6 +235,26 @@ def build_mission(home_latlon: tuple[float, float], route_latlon: Sequence[tuple
     validate_mission(mission, min_altitude_m=options.min_altitude_m,
                      max_altitude_m=options.max_altitude_m, max_items=options.max_items)
     return mission
+
+
+def orbit_waypoints(centre: tuple[float, float], approach: tuple[float, float],
+                    radius_m: float, turns: float) -> list[tuple[float, float]]:
+    """`turns` clockwise turns of radius `radius_m` around `centre` as (lat, lon) waypoints,
+    ORBIT_WAYPOINTS_PER_TURN per turn: entered and left on the side facing `approach`, the
+    point the vehicle comes from (the centre itself when they coincide: entered from north)."""
+    lat0, lon0 = math.radians(centre[0]), math.radians(centre[1])
+    north = math.radians(approach[0]) - lat0
+    east = (math.radians(approach[1]) - lon0) * math.cos(lat0)
+    start = math.atan2(east, north) if (north, east) != (0.0, 0.0) else 0.0
+    steps = max(1, math.ceil(turns * ORBIT_WAYPOINTS_PER_TURN - 1e-9))
+    step = 2.0 * math.pi * turns / steps
+    points = []
+    for k in range(steps + 1):
+        bearing = start + k * step   # clockwise seen from above: bearings grow
+        d_north = radius_m * math.cos(bearing) / _EARTH_RADIUS_M
+        d_east = radius_m * math.sin(bearing) / (_EARTH_RADIUS_M * math.cos(lat0))
+        points.append((math.degrees(lat0 + d_north), math.degrees(lon0 + d_east)))
+    return points
 
 
 def validate_mission(mission: Mission, *, min_altitude_m: float = 10.0,

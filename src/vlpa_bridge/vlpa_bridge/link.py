@@ -45,6 +45,8 @@ _MISSION_REPLIES = ('MISSION_REQUEST_INT', 'MISSION_REQUEST', 'MISSION_ACK', 'MI
 
 # PX4 custom mode AUTO (main 4) / MISSION (sub 4).
 _PX4_AUTO_MISSION = (4, 4)
+_CONVENTION_OF_AUTOPILOT = {_mav.MAV_AUTOPILOT_ARDUPILOTMEGA: 'ardupilot',
+                            _mav.MAV_AUTOPILOT_PX4: 'px4'}
 
 
 def ardupilot_auto_mode(mav_type: int | None) -> int:
@@ -310,6 +312,7 @@ class MavlinkLink:
         self._state = LinkState.WAITING
         self._last_heartbeat = 0.0
         self._vehicle_type: int | None = None  # MAV_TYPE of the vehicle's HEARTBEAT
+        self._vehicle_autopilot: int | None = None  # its MAV_AUTOPILOT
         self._state_changed = threading.Condition(self._state_lock)
         self._collecting = threading.Event()
         self._total = 0
@@ -431,6 +434,7 @@ class MavlinkLink:
             if self._target_system is not None and self._from_target(msg):
                 self._last_heartbeat = time.monotonic()
                 self._vehicle_type = msg.type
+                self._vehicle_autopilot = msg.autopilot
                 if self.state != LinkState.CONNECTED and self._on_home is not None:
                     # Autopilots send HOME_POSITION when it changes or when asked.
                     self._send(self._conn.mav.command_long_send, self._target_system,
@@ -484,6 +488,17 @@ class MavlinkLink:
                 yield self._ready()
             finally:
                 self._collecting.clear()
+
+    def _firmware_mismatch(self) -> tuple[BridgeCode, str] | None:
+        """The (code, message) to refuse an upload or start with when the vehicle's HEARTBEAT
+        names the other autopilot than this link's convention: sequence numbers, stored params
+        and mode numbers would all be read the wrong way. Generic autopilots pass."""
+        heard = _CONVENTION_OF_AUTOPILOT.get(self._vehicle_autopilot)
+        if heard is None or heard == self.config.convention:
+            return None
+        return (BridgeCode.INVALID_INPUT,
+                f'the vehicle\'s HEARTBEAT says {heard} but this link is set up for '
+                f'{self.config.convention}: set firmware to {heard}')
 
     def _wait_reply(self, kinds: tuple[str, ...], timeout_s: float, accept=None):
         deadline = time.monotonic() + timeout_s
@@ -540,6 +555,9 @@ class MavlinkLink:
         with self._operation() as not_ready:
             if not_ready is not None:
                 return UploadResult(*not_ready)
+            mismatch = self._firmware_mismatch()
+            if mismatch is not None:
+                return UploadResult(*mismatch)
             deadline = started + timeout_s if timeout_s > 0 else math.inf
             code, message, ack, sent = self._send_items(wire, on_item_sent, deadline)
             if code != BridgeCode.SUCCESS:
@@ -777,6 +795,9 @@ class MavlinkLink:
         with self._operation() as not_ready:
             if not_ready is not None:
                 return CommandResult(*not_ready)
+            mismatch = self._firmware_mismatch()
+            if mismatch is not None:
+                return CommandResult(*mismatch)
             if self.config.convention == 'ardupilot' and set_mode:
                 try:
                     auto = ardupilot_auto_mode(self._vehicle_type)
