@@ -1,7 +1,8 @@
 """The link to the MAVSDK vehicle through a faulty UDP proxy (udp_proxy.py: seeded loss,
 duplication and reordering of datagrams, both directions), with the mission protocol's
-timeouts (250 ms per item, 5 retries): a readback at 20 % loss reads exactly what the vehicle
-holds, and no answer at any loss is SUCCESS for a mission the vehicle does not hold.
+timeouts (250 ms per item, 5 retries): an upload and a readback at 20 % loss succeed with
+exactly what the vehicle holds, and no answer at any loss is SUCCESS for a mission the
+vehicle does not hold.
 
 Success rates over many seeds: lossy_link_bench.py.
 """
@@ -78,6 +79,19 @@ def test_a_readback_at_20_percent_loss_reads_what_the_vehicle_holds(vehicle, pro
     assert proxy.counts['dropped'] > 0
 
 
+@pytest.mark.parametrize('proxy', [0, 3], indirect=True)
+def test_an_upload_at_20_percent_loss_succeeds(vehicle, proxy, link):
+    """The vehicle drives an upload: the link outwaits its re-requests, starts a stalled
+    transfer again, and takes a lost final ACK to the readback, which alone says SUCCESS."""
+    sent = mission()
+    proxy.loss = 0.2
+    result = link.upload(sent, timeout_s=60.0)
+    assert result.code == BridgeCode.SUCCESS, result.message
+    time.sleep(0.2)   # the vehicle's event comes through a pipe
+    assert holds(vehicle, sent)
+    assert proxy.counts['dropped'] > 0
+
+
 @pytest.mark.parametrize('proxy', [0, 1], indirect=True)
 def test_a_readback_at_50_percent_loss_is_right_or_a_clear_failure(vehicle, proxy, link):
     sent = mission(1, 4)
@@ -98,9 +112,7 @@ def test_a_readback_at_50_percent_loss_is_right_or_a_clear_failure(vehicle, prox
                                     dict(loss=0.2, duplicate=0.1, reorder=0.1)],
                          ids=['20%', '50%', '20%-duplicated-reordered'])
 def test_a_lossy_upload_is_never_a_false_success(vehicle, proxy, link, faults):
-    """SUCCESS only for the mission the vehicle holds; else a failure code. (At 20 % loss
-    the transfer itself, before the readback, often fails: see the report of
-    lossy_link_bench.py.)"""
+    """SUCCESS only for the mission the vehicle holds; else a failure code."""
     sent = mission(1, 4)
     proxy.loss = faults['loss']
     proxy.duplicate, proxy.reorder = faults.get('duplicate', 0.0), faults.get('reorder', 0.0)

@@ -84,7 +84,8 @@ def test_a_forged_upload_is_refused_and_the_mission_kept(vehicle, tmp_path, forg
     with connected_link(vehicle.url, **config) as link:
         result = link.upload(mission())
     assert result.code == BridgeCode.TIMEOUT, result.message
-    assert time.monotonic() - started < (FAST['retries'] + 1) * FAST['item_timeout_s'] + 2.0
+    # the link outwaits a vehicle's own 1.5 s re-request timeout once per retry
+    assert time.monotonic() - started < (FAST['retries'] + 1) * 1.5 + 2.0
     assert holds(vehicle, kept)
     assert len(vehicle.accepted) == accepted, 'the vehicle took a frame of the forger'
     assert len(vehicle.dropped) >= FAST['retries'] + 1   # MISSION_COUNT and its retries

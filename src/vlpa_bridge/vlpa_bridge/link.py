@@ -45,6 +45,9 @@ _MISSION_REPLIES = ('MISSION_REQUEST_INT', 'MISSION_REQUEST', 'MISSION_ACK', 'MI
 
 # PX4 custom mode AUTO (main 4) / MISSION (sub 4).
 _PX4_AUTO_MISSION = (4, 4)
+# https://mavlink.io/en/services/mission.html#timeout: a vehicle re-requests after this long
+_VEHICLE_RETRY_S = 1.5
+_UPLOAD_PASSES = 3   # transfers started from MISSION_COUNT before an upload gives up
 _CONVENTION_OF_AUTOPILOT = {_mav.MAV_AUTOPILOT_ARDUPILOTMEGA: 'ardupilot',
                             _mav.MAV_AUTOPILOT_PX4: 'px4'}
 
@@ -514,6 +517,18 @@ class MavlinkLink:
                     and (accept is None or accept(msg)):
                 return msg
 
+    def _restartable(self, code: BridgeCode, sent: int, count: int, deadline: float) -> bool:
+        # a vehicle that never answered MISSION_COUNT was asked again already
+        return (code == BridgeCode.TIMEOUT and 0 < sent < count and self.state != LinkState.LOST
+                and not self._stop.is_set() and time.monotonic() < deadline)
+
+    def _stall_s(self) -> float:
+        """How long an upload waits for the vehicle's next request, resending the last message
+        every item_timeout_s meanwhile. The vehicle drives an upload: when our item or its
+        request is lost it requests again after its own timeout (the protocol's default, 1.5 s;
+        MAVSDK's), which a wait of retries x 250 ms would not outlast."""
+        return (self.config.retries + 1) * max(self.config.item_timeout_s, _VEHICLE_RETRY_S)
+
     def _no_reply(self, what: str, tries: int) -> tuple[BridgeCode, str]:
         if self.state == LinkState.LOST or self._stop.is_set():
             return BridgeCode.LINK_LOST, f'link lost while waiting for {what}'
@@ -559,25 +574,41 @@ class MavlinkLink:
             if mismatch is not None:
                 return UploadResult(*mismatch)
             deadline = started + timeout_s if timeout_s > 0 else math.inf
-            code, message, ack, sent = self._send_items(wire, on_item_sent, deadline)
-            if code != BridgeCode.SUCCESS:
+            for transfer in range(1, _UPLOAD_PASSES + 1):
+                code, message, ack, sent = self._send_items(wire, on_item_sent, deadline)
+                if transfer == _UPLOAD_PASSES or \
+                        not self._restartable(code, sent, len(wire), deadline):
+                    break
+                # stalled mid-transfer: the vehicle may have ended its side; start again
+                self._send(self._conn.mav.mission_ack_send, *self._targets(),
+                           _mav.MAV_MISSION_OPERATION_CANCELLED, _MISSION_TYPE)
+                _LOG.info('upload stalled (%s); starting it again (%d of %d)', message,
+                          transfer + 1, _UPLOAD_PASSES)
+            # Every item went but the ACK did not come (lost, or never sent): the readback
+            # tells whether the vehicle took the mission.
+            ack_lost = code == BridgeCode.TIMEOUT and sent == len(wire) \
+                and time.monotonic() < deadline
+            if code != BridgeCode.SUCCESS and not ack_lost:
+                if transfer > 1:
+                    message = f'{message} (the last of {transfer} transfers)'
                 return UploadResult(code, message, ack, _ack_name(ack), sent,
                                     time.monotonic() - started)
             self._total = len(mission.items)
             self._last_current = None
-            readback = self._download()
-        ack_name = _ack_name(ack)
+            readback = self._download(deadline)
+        ack_said = f'ACK {_ack_name(ack)}' if not ack_lost else 'no MISSION_ACK came'
         if readback.code != BridgeCode.SUCCESS:
-            return UploadResult(readback.code, f'vehicle ACKed {ack_name}, readback failed: '
-                                f'{readback.message}', ack, ack_name, sent,
-                                time.monotonic() - started)
+            return UploadResult(code if ack_lost else readback.code,
+                                f'{ack_said}; readback failed: {readback.message}', ack,
+                                _ack_name(ack), sent, time.monotonic() - started)
         difference = compare_wire(wire, list(readback.items), self.config.convention)
         if difference is not None:
-            return UploadResult(BridgeCode.READBACK_MISMATCH, difference, ack, ack_name, sent,
-                                time.monotonic() - started)
+            return UploadResult(code if ack_lost else BridgeCode.READBACK_MISMATCH,
+                                f'{ack_said}; the vehicle holds another mission: {difference}',
+                                ack, _ack_name(ack), sent, time.monotonic() - started)
         return UploadResult(BridgeCode.SUCCESS,
-                            f'{len(wire)} items uploaded, ACK {ack_name}, readback verified',
-                            ack, ack_name, sent, time.monotonic() - started)
+                            f'{len(wire)} items uploaded, {ack_said}, readback verified',
+                            ack, _ack_name(ack), sent, time.monotonic() - started)
 
     def _send_items(self, wire: list[WireItem], on_item_sent, deadline: float):
         """MISSION_COUNT -> (MISSION_REQUEST_INT -> MISSION_ITEM_INT)* -> MISSION_ACK, cancelled
@@ -597,6 +628,7 @@ class MavlinkLink:
         resend()
         requested: set[int] = set()
         tries = 1
+        progressed = time.monotonic()
         while True:
             remaining = deadline - time.monotonic()
             if remaining <= 0:
@@ -613,7 +645,8 @@ class MavlinkLink:
             if msg is None:
                 if time.monotonic() >= deadline:
                     continue
-                if tries > self.config.retries or self.state == LinkState.LOST:
+                stalled = time.monotonic() - progressed > self._stall_s()
+                if stalled or self.state == LinkState.LOST:
                     waiting_for = (f'request for item {max(requested) + 1}' if requested
                                    else 'reply to MISSION_COUNT')
                     if len(requested) == len(wire):
@@ -623,6 +656,7 @@ class MavlinkLink:
                 tries += 1
                 resend()
                 continue
+            progressed = time.monotonic()
             if msg.get_type() == 'MISSION_ACK':
                 if msg.type != _mav.MAV_MISSION_ACCEPTED:
                     return (BridgeCode.VEHICLE_REJECTED,
