@@ -4,7 +4,7 @@ timeouts (250 ms per item, 5 retries): an upload and a readback at 20 % loss suc
 exactly what the vehicle holds, and no answer at any loss is SUCCESS for a mission the
 vehicle does not hold.
 
-Success rates over many seeds: lossy_link_bench.py.
+Success rates over many seeds: benchmarks/link_faults.py.
 """
 
 import time

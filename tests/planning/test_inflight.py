@@ -1,5 +1,5 @@
-"""The rule by which a (re)started stage picks the latched messages it works on."""
-from vlpa_planning.inflight import RUN, SKIP, InFlightGate
+"""The rules by which a stage picks the messages it works on: missions in flight only."""
+from vlpa_planning.inflight import GRACE_NS, RUN, SKIP, InFlightGate
 
 STARTED = 1_000
 
@@ -8,11 +8,48 @@ def _actions(verdicts):
     return [(v.action, v.mission_id) for v in verdicts]
 
 
-def test_a_message_published_after_the_start_is_always_worked_on():
+def test_live_messages_run_at_once_without_a_mission_node_or_while_their_mission_flies():
     gate = InFlightGate(STARTED)
     assert _actions(gate.admit('m1', STARTED + 1, 'msg')) == [(RUN, 'm1')]
-    gate.update([])
+    gate.update(['m2'], STARTED + 2)
     assert _actions(gate.admit('m2', STARTED + 5, 'msg')) == [(RUN, 'm2')]
+
+
+def test_a_live_message_of_a_mission_ended_before_it_came_is_skipped():
+    """A stalled stage wakes: the mission node ended the mission after the input was sent."""
+    gate = InFlightGate(STARTED)
+    gate.update(['stalled'], STARTED + 10)
+    gate.update([], STARTED + 30)          # timed out at 30; the input was sent at 20
+    (verdict,) = gate.admit('stalled', STARTED + 20, 'route')
+    assert (verdict.action, verdict.mission_id) == (SKIP, 'stalled')
+    assert 'ended' in verdict.reason
+
+
+def test_the_ending_may_come_after_the_message_it_ends():
+    gate = InFlightGate(STARTED)
+    gate.update([], STARTED + 5)           # from before the mission started
+    assert gate.admit('stalled', STARTED + 20, 'route', now_ns=0) == []
+    assert gate.held == 1
+    assert _actions(gate.update([], STARTED + 30)) == [(SKIP, 'stalled')]
+    assert gate.held == 0
+
+
+def test_a_message_that_overtook_its_missions_start_waits_for_it():
+    gate = InFlightGate(STARTED)
+    gate.update([], STARTED + 5)
+    assert gate.admit('new', STARTED + 20, 'scene', now_ns=0) == []
+    assert _actions(gate.update(['new'], STARTED + 15)) == [(RUN, 'new')]
+
+
+def test_a_live_message_no_mission_claims_runs_after_the_grace():
+    """A replayed bag's scene: the mission node never lists it."""
+    gate = InFlightGate(STARTED)
+    gate.update([], STARTED + 5)
+    assert gate.admit('replayed', STARTED + 20, 'scene', now_ns=100) == []
+    assert gate.expire(100 + GRACE_NS - 1) == []
+    (verdict,) = gate.expire(100 + GRACE_NS)
+    assert (verdict.action, verdict.mission_id) == (RUN, 'replayed')
+    assert 'replayed' in verdict.reason
 
 
 def test_history_waits_for_the_active_set_then_only_missions_in_flight_run():
@@ -20,7 +57,8 @@ def test_history_waits_for_the_active_set_then_only_missions_in_flight_run():
     for mission_id in ('old', 'running', 'older'):
         assert gate.admit(mission_id, STARTED - 10, mission_id) == []
     assert gate.held == 3
-    verdicts = gate.update(['running', 'another'])
+    assert gate.expire(10 * GRACE_NS) == [], 'history never runs for want of an answer'
+    verdicts = gate.update(['running', 'another'], STARTED + 1)
     assert _actions(verdicts) == [(SKIP, 'old'), (RUN, 'running'), (SKIP, 'older')]
     assert [v.item for v in verdicts] == ['old', 'running', 'older']
     assert gate.held == 0
@@ -28,14 +66,14 @@ def test_history_waits_for_the_active_set_then_only_missions_in_flight_run():
 
 def test_history_after_the_active_set_is_judged_at_once_and_an_unknown_stamp_is_history():
     gate = InFlightGate(STARTED)
-    gate.update(['running'])
+    gate.update(['running'], STARTED + 1)
     assert _actions(gate.admit('done', 0, None)) == [(SKIP, 'done')]
     assert _actions(gate.admit('running', STARTED - 1, None)) == [(RUN, 'running')]
-    gate.update([])  # the mission ended: its latched messages no longer run
+    gate.update([], STARTED + 2)  # the mission ended: its latched messages no longer run
     assert _actions(gate.admit('running', STARTED - 1, None)) == [(SKIP, 'running')]
 
 
-def test_held_history_is_bounded_and_the_oldest_is_skipped_with_a_reason():
+def test_held_messages_are_bounded_and_the_oldest_is_skipped_with_a_reason():
     gate = InFlightGate(STARTED, max_held=2)
     gate.admit('a', 1, None)
     gate.admit('b', 2, None)

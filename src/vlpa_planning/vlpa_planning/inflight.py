@@ -1,12 +1,21 @@
-"""Which latched messages a node works on after it (re)starts.
+"""Which messages a stage works on: only those of missions still in flight.
 
 Stage outputs are latched (transient_local, depth 10), so a node that starts, or is restarted by
 the supervisor, receives up to ten past messages of every topic it reads. Working on all of them
 would re-plan finished missions, rewrite their folders and, with the bridge's auto_upload, send an
-old mission to the vehicle unasked. The rule: a message published after this node started is live
-and always worked on; one published before it (latched history) only when its mission is still
-in flight, as the mission node's latched `mission/active` says. History that arrives before the
-first `mission/active` is held until it does.
+old mission to the vehicle unasked. A stage that stalls (or a slow link) can likewise get a
+mission's input after the mission node ended it (timed out, canceled). The mission node's latched
+`mission/active` lists the missions in flight; the rules:
+
+- History (published before this node started) runs only when its mission is in flight; it is
+  held until the first `mission/active` comes.
+- A live message runs at once when no `mission/active` is known (stages without a mission node)
+  or its mission is in flight. It is skipped when a `mission/active` published after it does not
+  list its mission: the mission ended before the message came. Otherwise it waits for a newer
+  `mission/active`, and runs after `grace_ns` without one: no mission of the mission node claims
+  it (a replayed bag, a message published by hand).
+
+Times are the publishers' source timestamps, ns since the epoch.
 """
 from __future__ import annotations
 
@@ -15,6 +24,7 @@ from typing import Any, Iterable
 
 RUN = 'run'
 SKIP = 'skip'
+GRACE_NS = 2_000_000_000
 
 
 @dataclass(frozen=True)
@@ -25,41 +35,79 @@ class Verdict:
     reason: str
 
 
-class InFlightGate:
-    """`admit` each message as it arrives, `update` with every `mission/active`; both return
-    the verdicts reached (a held message gets its verdict when the active set is known)."""
+@dataclass(frozen=True)
+class _Held:
+    mission_id: str
+    source_ns: int
+    item: Any
+    since_ns: int     # when it was held, on the caller's clock
+    live: bool
 
-    def __init__(self, started_ns: int, max_held: int = 64):
+
+class InFlightGate:
+    """`admit` each message as it arrives, `update` with every `mission/active` and `expire`
+    now and then; each returns the verdicts reached (held messages get theirs later)."""
+
+    def __init__(self, started_ns: int, max_held: int = 64, grace_ns: int = GRACE_NS):
         self._started_ns = started_ns
         self._max_held = max_held
+        self._grace_ns = grace_ns
         self._active: frozenset[str] | None = None
-        self._held: list[tuple[str, Any]] = []
+        self._active_ns = 0
+        self._held: list[_Held] = []
 
     @property
     def held(self) -> int:
         return len(self._held)
 
-    def admit(self, mission_id: str, source_ns: int, item: Any) -> list[Verdict]:
-        """`source_ns`: the publisher's timestamp, ns since the epoch (0 when unknown, which
-        counts as history)."""
-        if source_ns >= self._started_ns:
-            return [Verdict(RUN, mission_id, item, 'live')]
-        if self._active is not None:
-            return [self._judge(mission_id, item)]
-        self._held.append((mission_id, item))
+    def admit(self, mission_id: str, source_ns: int, item: Any, now_ns: int = 0) -> list[Verdict]:
+        """`source_ns`: the publisher's timestamp (0 when unknown, which counts as history)."""
+        held = _Held(mission_id, source_ns, item, now_ns, source_ns >= self._started_ns)
+        verdict = self._judge(held)
+        if verdict is not None:
+            return [verdict]
+        self._held.append(held)
         if len(self._held) <= self._max_held:
             return []
-        old_id, old_item = self._held.pop(0)
-        return [Verdict(SKIP, old_id, old_item,
-                        f'more than {self._max_held} latched messages waited for mission/active')]
+        old = self._held.pop(0)
+        return [Verdict(SKIP, old.mission_id, old.item,
+                        f'more than {self._max_held} messages waited for mission/active')]
 
-    def update(self, mission_ids: Iterable[str]) -> list[Verdict]:
+    def update(self, mission_ids: Iterable[str], published_ns: int) -> list[Verdict]:
         self._active = frozenset(mission_ids)
-        held, self._held = self._held, []
-        return [self._judge(mission_id, item) for mission_id, item in held]
+        self._active_ns = max(self._active_ns, published_ns)
+        return self._release(lambda held: self._judge(held))
 
-    def _judge(self, mission_id: str, item: Any) -> Verdict:
-        if mission_id in self._active:
-            return Verdict(RUN, mission_id, item, 'latched, still in flight')
-        return Verdict(SKIP, mission_id, item,
-                       'latched from before this node started, and no longer in flight')
+    def expire(self, now_ns: int) -> list[Verdict]:
+        """Run the live messages that waited `grace_ns` for a newer mission/active in vain."""
+        def overdue(held: _Held):
+            if held.live and now_ns - held.since_ns >= self._grace_ns:
+                return Verdict(RUN, held.mission_id, held.item,
+                               'no mission in flight claims it (replayed or published by hand)')
+            return None
+        return self._release(overdue)
+
+    def _release(self, judge) -> list[Verdict]:
+        verdicts, kept = [], []
+        for held in self._held:
+            verdict = judge(held)
+            if verdict is None:
+                kept.append(held)
+            else:
+                verdicts.append(verdict)
+        self._held = kept
+        return verdicts
+
+    def _judge(self, held: _Held) -> Verdict | None:
+        if self._active is None:
+            return Verdict(RUN, held.mission_id, held.item, 'live') if held.live else None
+        if held.mission_id in self._active:
+            return Verdict(RUN, held.mission_id, held.item,
+                           'live' if held.live else 'latched, still in flight')
+        if not held.live:
+            return Verdict(SKIP, held.mission_id, held.item,
+                           'latched from before this node started, and no longer in flight')
+        if self._active_ns >= held.source_ns:
+            return Verdict(SKIP, held.mission_id, held.item,
+                           'the mission ended (timed out, canceled or failed) before this came')
+        return None

@@ -27,9 +27,9 @@ LATCHED = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
 
 
 class PipelineSubscription:
-    """A latched subscription to a stage's input that works on latched history only for
-    missions still in flight (vlpa_planning.inflight): a restarted node finishes the missions
-    running, and never re-plans or re-uploads finished ones."""
+    """A latched subscription to a stage's input that works only on missions still in flight
+    (vlpa_planning.inflight): a restarted or stalled node finishes the missions running, and
+    never re-plans or re-uploads finished, timed-out or canceled ones."""
 
     def __init__(self, node: Node, msg_type, topic: str, callback, callback_group=None):
         self._node = node
@@ -41,26 +41,34 @@ class PipelineSubscription:
                                  callback_group=callback_group)
         node.create_subscription(msg_type, topic, self._on_message, LATCHED,
                                  callback_group=callback_group)
+        node.create_timer(0.5, self._on_tick, callback_group=callback_group)
 
     def _on_message(self, msg, info) -> None:
         with self._lock:
-            verdicts = self._gate.admit(msg.mission_id, info.get('source_timestamp') or 0, msg)
+            verdicts = self._gate.admit(msg.mission_id, info.get('source_timestamp') or 0, msg,
+                                        time.time_ns())
             if not verdicts:
                 self._node.get_logger().info(
-                    f'mission {msg.mission_id}: latched from before this node started; waiting '
-                    'for mission/active to say whether it is still in flight')
+                    f'mission {msg.mission_id}: waiting for mission/active to say whether it '
+                    'is still in flight')
         self._carry_out(verdicts)
 
-    def _on_active(self, msg: ActiveMissions) -> None:
+    def _on_active(self, msg: ActiveMissions, info) -> None:
         with self._lock:
-            verdicts = self._gate.update(msg.mission_ids)
+            verdicts = self._gate.update(msg.mission_ids, info.get('source_timestamp') or 0)
+        self._carry_out(verdicts)
+
+    def _on_tick(self) -> None:
+        with self._lock:
+            verdicts = self._gate.expire(time.time_ns()) if self._gate.held else []
         self._carry_out(verdicts)
 
     def _carry_out(self, verdicts) -> None:
         for verdict in verdicts:
             if verdict.action == RUN:
                 if verdict.reason != 'live':
-                    self._node.get_logger().info(f'mission {verdict.mission_id}: resuming '
+                    doing = 'resuming' if verdict.reason.startswith('latched') else 'working on it'
+                    self._node.get_logger().info(f'mission {verdict.mission_id}: {doing} '
                                                  f'({verdict.reason})')
                 self._callback(verdict.item)
             else:

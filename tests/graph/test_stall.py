@@ -1,0 +1,50 @@
+"""A stage that stalls (SIGSTOP: alive, on the graph, answering nothing) ends the goal with
+TIMEOUT naming the stage within stage_timeout_s; when it wakes it does not work on the mission
+that timed out, nothing is written for it, and the next mission succeeds."""
+import os
+import signal
+import time
+
+import pytest
+from vlpa_interfaces.msg import ErrorCode
+
+from graph_helpers import children, goal_for, plan, running_graph, wait_for_log
+
+STAGE_TIMEOUT_S = 8.0
+PACKAGED = os.path.join(os.path.dirname(__file__), '..', '..', 'src', 'vlpa_bringup', 'config',
+                        'vlpa.yaml')
+
+
+@pytest.fixture(scope='module')
+def graph(tmp_path_factory):
+    folder = tmp_path_factory.mktemp('stall')
+    with open(PACKAGED) as packaged:
+        text = packaged.read()
+    assert 'stage_timeout_s: 180.0' in text
+    params = folder / 'vlpa.yaml'
+    params.write_text(text.replace('stage_timeout_s: 180.0',
+                                   f'stage_timeout_s: {STAGE_TIMEOUT_S}'))
+    with running_graph(folder, '--params', str(params)) as running:
+        yield running
+
+
+def test_a_stalled_astar_is_a_timeout_of_refinement_and_its_mission_stays_unplanned(graph,
+                                                                                    tmp_path):
+    _ns, node, up, log = graph
+    astar = next(pid for pid, cmd in children(up.pid).items() if '.astar_node' in cmd)
+    os.kill(astar, signal.SIGSTOP)
+    try:
+        started = time.monotonic()
+        stalled, _ = plan(node, goal_for(tmp_path, out='stalled'))
+        waited = time.monotonic() - started
+    finally:
+        os.kill(astar, signal.SIGCONT)
+    assert stalled.error.code == ErrorCode.TIMEOUT, stalled.error.message
+    assert stalled.failed_stage == 'refinement', stalled.failed_stage
+    assert waited < STAGE_TIMEOUT_S + 20.0
+    # awake, astar sees the mission is no longer in flight
+    wait_for_log(up, log, f'mission {stalled.mission_id}: not worked on', 30)
+    again, _ = plan(node, goal_for(tmp_path, out='again'))
+    assert again.error.code == ErrorCode.SUCCESS, f'{again.failed_stage}: {again.error}'
+    assert not (tmp_path / 'stalled' / 'mission.plan').exists()
+    assert (tmp_path / 'again' / 'mission.plan').is_file()
