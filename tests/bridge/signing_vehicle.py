@@ -5,8 +5,9 @@ MAVSDK has no message signing and stores every item as it came; this vehicle sig
 pymavlink's own verification: given a key it signs what it sends and refuses every frame that is
 unsigned, signed with another key or replayed (a timestamp not above the last one of its
 stream), so such frames never reach the mission protocol below. It sends heartbeats as an
-ArduPilot or PX4 autopilot, takes uploads (MISSION_COUNT -> MISSION_REQUEST_INT per seq ->
-MISSION_ACK, the mission replaced only when every item came), answers downloads
+ArduPilot or PX4 autopilot, takes uploads of missions and fences (MISSION_COUNT ->
+MISSION_REQUEST_INT per seq -> MISSION_ACK, replaced only when every item came; MAVSDK's
+MissionRawServer is built for missions), answers downloads
 (MISSION_REQUEST_LIST -> MISSION_COUNT, MISSION_REQUEST_INT -> item) and MISSION_CLEAR_ALL, and
 records what it accepted and what pymavlink dropped.
 
@@ -28,6 +29,7 @@ from vlpa_bridge.wire import WireItem  # noqa: E402
 
 _mav = mavutil.mavlink
 _MISSION = _mav.MAV_MISSION_TYPE_MISSION
+_FENCE = _mav.MAV_MISSION_TYPE_FENCE
 _AUTOPILOTS = {'ardupilot': _mav.MAV_AUTOPILOT_ARDUPILOTMEGA, 'px4': _mav.MAV_AUTOPILOT_PX4}
 _NO_P2_P4 = (_mav.MAV_CMD_NAV_WAYPOINT, _mav.MAV_CMD_NAV_TAKEOFF, _mav.MAV_CMD_NAV_LAND)
 _WITHOUT_INT = {_mav.MAV_FRAME_GLOBAL_INT: _mav.MAV_FRAME_GLOBAL,
@@ -56,18 +58,32 @@ class SigningVehicle:
         if key is not None:
             self.conn.setup_signing(key, sign_outgoing=True, link_id=0,
                                     allow_unsigned_callback=lambda _mav, _msg_id: False)
-        self.mission: tuple[WireItem, ...] = ()
+        self.held: dict[int, tuple[WireItem, ...]] = {_MISSION: (), _FENCE: ()}
         self.accepted: list[str] = []        # types of the frames that passed verification
         self.dropped: list[str] = []         # pymavlink's reason for each frame it refused
         self._changed = threading.Condition()
         self._incoming: list[WireItem] | None = None   # the upload under way
         self._expected = 0
+        self._type = _MISSION    # of the upload under way
+        self.uploads: list[int] = []  # the mission type of every MISSION_COUNT, in order
         self._partner = (0, 0)
         self._requested_at = 0.0
         self._requests = 0
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name='signing-vehicle', daemon=True)
         self._thread.start()
+
+    @property
+    def mission(self) -> tuple[WireItem, ...]:
+        return self.held[_MISSION]
+
+    @mission.setter
+    def mission(self, items) -> None:
+        self.held[_MISSION] = tuple(items)
+
+    @property
+    def fence(self) -> tuple[WireItem, ...]:
+        return self.held[_FENCE]
 
     @property
     def signing(self):
@@ -111,14 +127,17 @@ class SigningVehicle:
                 self._changed.notify_all()
 
     def _handle(self, msg) -> None:
+        mission_type = getattr(msg, 'mission_type', _MISSION)
         if getattr(msg, 'target_system', self.system) not in (0, self.system) \
-                or getattr(msg, 'mission_type', _MISSION) != _MISSION:
+                or mission_type not in self.held:
             return
         kind = msg.get_type()
         mav = self.conn.mav
         partner = (msg.get_srcSystem(), msg.get_srcComponent())
         if kind == 'MISSION_COUNT':
+            self.uploads.append(mission_type)
             self._partner = partner
+            self._type = mission_type
             self._incoming = []
             self._expected = msg.count
             if msg.count == 0:
@@ -127,7 +146,7 @@ class SigningVehicle:
                 self._requests = 0
                 self._request_next()
         elif kind == 'MISSION_ITEM_INT' and self._incoming is not None \
-                and partner == self._partner:
+                and partner == self._partner and mission_type == self._type:
             if msg.seq == len(self._incoming):
                 self._incoming.append(WireItem(msg.seq, msg.frame, msg.command,
                                                msg.autocontinue, msg.param1, msg.param2,
@@ -140,27 +159,29 @@ class SigningVehicle:
         elif kind == 'MISSION_ACK' and self._incoming is not None and partner == self._partner:
             self._incoming = None   # the ground station cancelled the upload
         elif kind == 'MISSION_REQUEST_LIST':
-            mav.mission_count_send(*partner, len(self.mission), _MISSION)
-        elif kind in ('MISSION_REQUEST_INT', 'MISSION_REQUEST') and msg.seq < len(self.mission):
-            item = self.mission[msg.seq]
+            mav.mission_count_send(*partner, len(self.held[mission_type]), mission_type)
+        elif kind in ('MISSION_REQUEST_INT', 'MISSION_REQUEST') \
+                and msg.seq < len(self.held[mission_type]):
+            item = self.held[mission_type][msg.seq]
             mav.mission_item_int_send(*partner, item.seq, item.frame, item.command, 0,
                                       item.autocontinue, item.param1, item.param2,
                                       item.param3, item.param4, item.x, item.y, item.z,
-                                      _MISSION)
+                                      mission_type)
         elif kind == 'MISSION_CLEAR_ALL':
-            self.mission = ()
-            mav.mission_ack_send(*partner, _mav.MAV_MISSION_ACCEPTED, _MISSION)
+            self.held[mission_type] = ()
+            mav.mission_ack_send(*partner, _mav.MAV_MISSION_ACCEPTED, mission_type)
 
     def _request_next(self) -> None:
         self._requests += 1
         self._requested_at = time.monotonic()
-        self.conn.mav.mission_request_int_send(*self._partner, len(self._incoming), _MISSION)
+        self.conn.mav.mission_request_int_send(*self._partner, len(self._incoming), self._type)
 
     def _finish_upload(self) -> None:
-        self.mission = tuple(self._incoming) if self.firmware == 'px4' else \
-            tuple(_as_ardupilot_keeps(item) for item in self._incoming)
+        keeps = _as_ardupilot_keeps if self.firmware == 'ardupilot' and \
+            self._type == _MISSION else (lambda item: item)
+        self.held[self._type] = tuple(keeps(item) for item in self._incoming)
         self._incoming = None
-        self.conn.mav.mission_ack_send(*self._partner, _mav.MAV_MISSION_ACCEPTED, _MISSION)
+        self.conn.mav.mission_ack_send(*self._partner, _mav.MAV_MISSION_ACCEPTED, self._type)
 
 
 def _as_ardupilot_keeps(item: WireItem) -> WireItem:

@@ -28,6 +28,7 @@ from vlpa_interfaces.srv import ClearMission, StartMission, UploadMission
 
 os.environ['MAVLINK20'] = '1'
 from pymavlink import mavutil, mavwp  # noqa: E402
+from geographiclib.geodesic import Geodesic  # noqa: E402
 
 from vlpa_bridge.builder import ORBIT_WAYPOINTS_PER_TURN  # noqa: E402
 from vlpa_bridge.mission import (MAV_CMD_NAV_LOITER_TURNS, MAV_CMD_NAV_RETURN_TO_LAUNCH,  # noqa
@@ -53,7 +54,10 @@ LEGS_PX = [[HOME_PX, (180.0, 60.0), TARGETS_PX[1]],
            [TARGETS_PX[0], (260.0, 430.0), TARGETS_PX[2]],
            [TARGETS_PX[2], (60.0, 200.0), HOME_PX]]
 LINK_TIMEOUT_S = 1.5
-FAST = dict(link_timeout_s=LINK_TIMEOUT_S, item_timeout_s=0.5, command_timeout_s=0.4, retries=2)
+# upload_fence: MAVSDK's MissionRawServer takes a fence upload as the mission; the test with a
+# fence sets it for its pymavlink vehicle
+FAST = dict(link_timeout_s=LINK_TIMEOUT_S, item_timeout_s=0.5, command_timeout_s=0.4, retries=2,
+            upload_fence=False)
 TIMEOUT_S = 15.0
 LOST_RESPONSE = 'failed to send response'
 
@@ -254,8 +258,14 @@ def test_a_refined_route_becomes_files_and_nothing_is_uploaded(px4):
     home = GEOREF.pixel_to_latlon(*HOME_PX)
     assert plan['mission']['plannedHomePosition'][:2] == pytest.approx(home, abs=1e-9)
     fence = plan['geoFence']['polygons'][0]['polygon']
-    assert fence[0] == pytest.approx([GEOREF.nw_lat, GEOREF.nw_lon])
-    assert fence[2] == pytest.approx([GEOREF.se_lat, GEOREF.se_lon])
+    # the tile's corners, fence_margin_m (30 m) out on each side
+    for corner, (lat, lon), north, east in ((fence[0], (GEOREF.nw_lat, GEOREF.nw_lon), 1, -1),
+                                            (fence[2], (GEOREF.se_lat, GEOREF.se_lon), -1, 1)):
+        out_north = Geodesic.WGS84.Inverse(lat, lon, corner[0], lon)
+        out_east = Geodesic.WGS84.Inverse(lat, lon, lat, corner[1])
+        assert out_north['s12'] == pytest.approx(30.0, abs=0.3)
+        assert out_east['s12'] == pytest.approx(30.0, abs=0.3)
+        assert (corner[0] - lat) * north > 0 and (corner[1] - lon) * east > 0
     items = plan['mission']['items']
     # take-off, the path after home with each target an orbit of waypoints (PX4), RTL
     per_orbit = ORBIT_WAYPOINTS_PER_TURN + 1
@@ -643,11 +653,20 @@ def test_a_signed_link_reads_its_key_from_a_file_and_shows_it_nowhere(ros, tmp_p
     with os.fdopen(descriptor, 'w') as handle:
         handle.write(key.hex())
     vehicle = SigningVehicle(free_udp_port(), key, firmware='px4')
-    bridge = Bridge(tmp_path, vehicle=vehicle, firmware='px4', signing_key_file=str(key_path))
+    bridge = Bridge(tmp_path, vehicle=vehicle, firmware='px4', signing_key_file=str(key_path),
+                    upload_fence=True)
     try:
         response = bridge.call('upload', UploadMission.Request(route=make_route('signed')))
         assert response.error.code == ErrorCode.SUCCESS, response.error.message
         assert len(vehicle.mission) == response.item_count > 0
+        # the geofence went first: the tile, 30 m (fence_margin_m) out from its NW/SE corners
+        assert vehicle.uploads[:2] == [mavutil.mavlink.MAV_MISSION_TYPE_FENCE,
+                                       mavutil.mavlink.MAV_MISSION_TYPE_MISSION]
+        assert [(item.command, item.param1) for item in vehicle.fence] == [(5001, 4.0)] * 4
+        for item, (lat, lon) in ((vehicle.fence[0], (GEOREF.nw_lat, GEOREF.nw_lon)),
+                                 (vehicle.fence[2], (GEOREF.se_lat, GEOREF.se_lon))):
+            out = Geodesic.WGS84.Inverse(lat, lon, item.x / 1e7, item.y / 1e7)['s12']
+            assert out == pytest.approx(30.0 * math.sqrt(2.0), abs=0.5)
         assert vehicle.dropped == []
         assert vehicle.signing.goodsig_count == len(vehicle.accepted)
         parameters = bridge.parameters()

@@ -3,16 +3,21 @@
 home at seq 0; PX4 keeps what it got), and a link that refuses to talk to the other autopilot
 than it is set up for."""
 
-import pytest
+from dataclasses import replace
 
-from vlpa_bridge.builder import MissionOptions, build_mission
-from vlpa_bridge.errors import BridgeCode
+import pytest
+from geographiclib.geodesic import Geodesic
+
+from vlpa_bridge.builder import (MissionOptions, build_mission, check_inside_fence,
+                                 geofence_from_bounds)
+from vlpa_bridge.errors import BridgeCode, BridgeError
 from vlpa_bridge.link import LinkConfig, MavlinkLink
 from vlpa_bridge.mission import MAV_CMD_NAV_LOITER_TURNS, MAV_CMD_NAV_WAYPOINT
 
 from bridge_helpers import HOME, free_udp_port
 from signing_vehicle import VEHICLE_HOME, SigningVehicle
 
+MAV_MISSION_TYPE_MISSION, MAV_MISSION_TYPE_FENCE = 0, 1
 FAST = dict(link_timeout_s=1.5, item_timeout_s=0.4, retries=3, command_timeout_s=0.4)
 VISIT = [HOME, (HOME[0] - 0.001, HOME[1] + 0.001), (HOME[0] - 0.002, HOME[1] + 0.0005), HOME]
 
@@ -80,3 +85,38 @@ def test_a_px4_orbit_reaches_the_vehicle_as_waypoints(vehicle):
     commands = [item.command for item in vehicle.mission]
     assert MAV_CMD_NAV_LOITER_TURNS not in commands
     assert commands.count(MAV_CMD_NAV_WAYPOINT) == 2 * 13 + 1   # two orbits, then home
+
+
+@pytest.mark.parametrize('vehicle', ['ardupilot', 'px4'], indirect=True)
+def test_the_geofence_goes_first_and_is_read_back(vehicle):
+    """MAVSDK takes fences too but this vehicle shows what it holds per mission type."""
+    mission = build_mission(HOME, VISIT, [1, 2], MissionOptions())
+    fence = geofence_from_bounds(HOME[0] + 0.005, HOME[1] - 0.005, HOME[0] - 0.005,
+                                 HOME[1] + 0.005, margin_m=30.0)
+    result = upload(vehicle, vehicle.firmware, replace(mission, fence=(fence,)))
+    assert result.code == BridgeCode.SUCCESS, result.message
+    assert 'geofence of 4 vertices verified' in result.message
+    held = [(item.command, item.param1, item.x / 1e7, item.y / 1e7) for item in vehicle.fence]
+    assert held == [(5001, 4.0, pytest.approx(lat, abs=1e-7), pytest.approx(lon, abs=1e-7))
+                    for lat, lon in fence.polygon]
+    # 30 m outside the bounds, by geodesic distance
+    north = Geodesic.WGS84.Inverse(HOME[0] + 0.005, HOME[1], fence.polygon[0][0], HOME[1])
+    assert north['s12'] == pytest.approx(30.0, abs=0.2)
+    assert vehicle.uploads == [MAV_MISSION_TYPE_FENCE, MAV_MISSION_TYPE_MISSION]
+    assert len(vehicle.mission) == len(mission.items) + (vehicle.firmware == 'ardupilot')
+
+
+@pytest.mark.parametrize('vehicle', ['px4'], indirect=True)
+def test_a_mission_outside_its_fence_is_refused_before_any_upload(vehicle):
+    mission = build_mission(HOME, VISIT, [1, 2], MissionOptions(fly_around=True,
+                                                                orbit_radius_m=120.0))
+    # the targets are ~111 m inside the south and east bounds: a 120 m orbit reaches out
+    fence = geofence_from_bounds(HOME[0] + 0.001, HOME[1] - 0.001, HOME[0] - 0.003,
+                                 HOME[1] + 0.0024)
+    with pytest.raises(BridgeError) as refused:
+        check_inside_fence(mission, fence)
+    assert refused.value.code == BridgeCode.LIMIT_VIOLATION
+    assert 'radius 120 m' in refused.value.message and 'outside the geofence' in \
+        refused.value.message
+    check_inside_fence(mission, geofence_from_bounds(
+        HOME[0] + 0.001, HOME[1] - 0.001, HOME[0] - 0.003, HOME[1] + 0.0024, margin_m=60.0))

@@ -9,6 +9,7 @@ refined route go to the vehicle by itself, and nothing ever starts a mission imp
 row 0, the first flight item 1), whatever the firmware's own sequence numbers are.
 """
 import math
+from dataclasses import replace
 import os
 import traceback
 import threading
@@ -28,7 +29,7 @@ from vlpa_planning.errors import PlanningError
 from vlpa_planning.ros_common import LATCHED, PipelineSubscription, spin
 
 from vlpa_bridge.builder import MissionOptions as BuildOptions
-from vlpa_bridge.builder import build_mission, geofence_from_bounds
+from vlpa_bridge.builder import build_mission, check_inside_fence, geofence_from_bounds
 from vlpa_bridge.errors import BridgeCode, BridgeError
 from vlpa_bridge.link import CommandResult, LinkConfig, LinkState, MavlinkLink
 from vlpa_bridge.output_roots import default_roots, resolve_output_dir
@@ -54,6 +55,10 @@ _PARAMS = (
      'lower is an error'),
     ('max_altitude_m', 120.0, 'Highest altitude allowed above home, m; higher is an error'),
     ('max_items', 700, 'Most mission items allowed; more is an error'),
+    ('fence_margin_m', 30.0, 'The geofence is the tile bounds this far outside them, m; a '
+     'mission item (an orbit: its circle) outside the fence is an error'),
+    ('upload_fence', True, 'Upload the geofence (MAV_MISSION_TYPE_FENCE, read back) before the '
+     'mission; a vehicle that answers UNSUPPORTED gets the mission alone, with a warning'),
     ('link_timeout_s', 3.0, 'No heartbeat for this long means the link is lost, s'),
     ('item_timeout_s', 1.0, 'Wait this long for each mission protocol reply before a retry, s'),
     ('command_timeout_s', 1.5, 'Wait this long for each COMMAND_ACK before a retry, s'),
@@ -184,7 +189,13 @@ class BridgeNode(Node):
             route_latlon = path_to_latlon(route.path, home)
         except PlanningError as exc:
             raise BridgeError(BridgeCode.INVALID_INPUT, f'bad route: {exc.message}') from exc
-        return build_mission(home, route_latlon, list(route.target_pose_index), build_options)
+        mission = build_mission(home, route_latlon, list(route.target_pose_index),
+                                build_options)
+        g = route.georef
+        fence = geofence_from_bounds(g.nw_lat, g.nw_lon, g.se_lat, g.se_lon,
+                                     self.get_parameter('fence_margin_m').value)
+        check_inside_fence(mission, fence)
+        return replace(mission, fence=(fence,))
 
     def _write_files(self, route: Route, mission) -> tuple[str, str]:
         folder = resolve_output_dir(route.output_dir, self.get_parameter('output_roots').value,
@@ -196,9 +207,7 @@ class BridgeNode(Node):
         staged = [os.path.join(folder, f'.{os.path.basename(p)}.new') for p in (plan, waypoints)]
         try:
             os.makedirs(folder, exist_ok=True)
-            g = route.georef
-            write_plan(staged[0], mission,
-                       geofence_from_bounds(g.nw_lat, g.nw_lon, g.se_lat, g.se_lon),
+            write_plan(staged[0], mission, mission.fence[0] if mission.fence else None,
                        firmware=self.get_parameter('firmware').value)
             write_waypoints(staged[1], mission)
             os.replace(staged[0], plan)
@@ -254,6 +263,8 @@ class BridgeNode(Node):
             self._publish(status, MissionStatus.STATE_FAILED, result)
             return result
         self._publish(status, MissionStatus.STATE_UPLOADING, error())
+        if not self.get_parameter('upload_fence').value:
+            mission = replace(mission, fence=())
         outcome = self._link.upload(mission,
                                     min_altitude_m=self.get_parameter('min_altitude_m').value,
                                     max_altitude_m=self.get_parameter('max_altitude_m').value,

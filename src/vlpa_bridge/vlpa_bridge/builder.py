@@ -305,12 +305,37 @@ def validate_mission(mission: Mission, *, min_altitude_m: float = 10.0,
             _check_height(height, what, min_altitude_m, max_altitude_m, lowest)
 
 
-def geofence_from_bounds(nw_lat: float, nw_lon: float, se_lat: float, se_lon: float) -> Geofence:
-    """An inclusion fence on the tile bounds: NW, NE, SE, SW corners."""
+def geofence_from_bounds(nw_lat: float, nw_lon: float, se_lat: float, se_lon: float,
+                         margin_m: float = 0.0) -> Geofence:
+    """An inclusion fence on the tile bounds, `margin_m` outside them: NW, NE, SE, SW."""
     check_latlon(nw_lat, nw_lon, 'fence north-west corner')
     check_latlon(se_lat, se_lon, 'fence south-east corner')
     if not (nw_lat > se_lat and se_lon > nw_lon):
         raise _invalid('fence bounds must have north > south and east > west, got '
                        f'NW ({nw_lat}, {nw_lon}) SE ({se_lat}, {se_lon})')
-    corners = ((nw_lat, nw_lon), (nw_lat, se_lon), (se_lat, se_lon), (se_lat, nw_lon))
+    if not (math.isfinite(margin_m) and margin_m >= 0.0):
+        raise _invalid(f'fence margin must be >= 0 m, got {margin_m}')
+    d_lat = math.degrees(margin_m / _EARTH_RADIUS_M)
+    d_lon = d_lat / math.cos(math.radians((nw_lat + se_lat) / 2.0))
+    north, south, west, east = nw_lat + d_lat, se_lat - d_lat, nw_lon - d_lon, se_lon + d_lon
+    corners = ((north, west), (north, east), (south, east), (south, west))
     return Geofence(tuple((float(a), float(b)) for a, b in corners), inclusion=True)
+
+
+def check_inside_fence(mission: Mission, fence: Geofence) -> None:
+    """LIMIT_VIOLATION naming the first item (a loiter: its circle) outside the inclusion fence
+    from geofence_from_bounds: a vehicle would take its fence action (RTL, land) there."""
+    lats = [lat for lat, _ in fence.polygon]
+    lons = [lon for _, lon in fence.polygon]
+    for seq, item in enumerate(mission.items, start=1):
+        if item.frame not in _POSITION_FRAMES:
+            continue
+        radius = abs(item.params[2]) if item.command == MAV_CMD_NAV_LOITER_TURNS else 0.0
+        d_lat = math.degrees(radius / _EARTH_RADIUS_M)
+        d_lon = d_lat / math.cos(math.radians(item.lat))
+        if not (min(lats) <= item.lat - d_lat and item.lat + d_lat <= max(lats)
+                and min(lons) <= item.lon - d_lon and item.lon + d_lon <= max(lons)):
+            raise BridgeError(BridgeCode.LIMIT_VIOLATION,
+                              f'item {seq} ({item.lat:.7f}, {item.lon:.7f}'
+                              f'{f", radius {radius:g} m" if radius else ""}) is outside the '
+                              'geofence: widen fence_margin_m or keep targets off the edge')

@@ -30,7 +30,8 @@ from pymavlink import mavutil  # noqa: E402  (MAVLINK20 must be set before the i
 from .builder import validate_mission  # noqa: E402
 from .errors import BridgeCode, BridgeError  # noqa: E402
 from .mission import Mission  # noqa: E402
-from .wire import CONVENTIONS, WireItem, compare_wire, to_wire  # noqa: E402
+from .wire import (CONVENTIONS, WireItem, compare_points, compare_wire,  # noqa: E402
+                   fence_to_wire, to_wire)
 
 if mavutil.mavlink.WIRE_PROTOCOL_VERSION != '2.0':
     mavutil.set_dialect(mavutil.current_dialect)
@@ -40,6 +41,7 @@ _mav = mavutil.mavlink
 
 _URL_SCHEMES = ('udpin', 'udpout', 'udp', 'udpbcast', 'tcp', 'tcpin', 'serial')
 _MISSION_TYPE = _mav.MAV_MISSION_TYPE_MISSION
+_FENCE_TYPE = _mav.MAV_MISSION_TYPE_FENCE
 _MISSION_REPLIES = ('MISSION_REQUEST_INT', 'MISSION_REQUEST', 'MISSION_ACK', 'MISSION_COUNT',
                     'MISSION_ITEM_INT', 'COMMAND_ACK', 'MISSION_CURRENT')
 
@@ -503,7 +505,8 @@ class MavlinkLink:
                 f'the vehicle\'s HEARTBEAT says {heard} but this link is set up for '
                 f'{self.config.convention}: set firmware to {heard}')
 
-    def _wait_reply(self, kinds: tuple[str, ...], timeout_s: float, accept=None):
+    def _wait_reply(self, kinds: tuple[str, ...], timeout_s: float, accept=None,
+                    mission_type: int = _MISSION_TYPE):
         deadline = time.monotonic() + timeout_s
         while True:
             remaining = deadline - time.monotonic()
@@ -513,7 +516,7 @@ class MavlinkLink:
                 msg = self._replies.get(timeout=min(remaining, 0.05))
             except queue.Empty:
                 continue
-            if msg.get_type() in kinds and getattr(msg, 'mission_type', 0) == _MISSION_TYPE \
+            if msg.get_type() in kinds and getattr(msg, 'mission_type', 0) == mission_type \
                     and (accept is None or accept(msg)):
                 return msg
 
@@ -574,55 +577,81 @@ class MavlinkLink:
             if mismatch is not None:
                 return UploadResult(*mismatch)
             deadline = started + timeout_s if timeout_s > 0 else math.inf
-            for transfer in range(1, _UPLOAD_PASSES + 1):
-                code, message, ack, sent = self._send_items(wire, on_item_sent, deadline)
-                if transfer == _UPLOAD_PASSES or \
-                        not self._restartable(code, sent, len(wire), deadline):
-                    break
-                # stalled mid-transfer: the vehicle may have ended its side; start again
-                self._send(self._conn.mav.mission_ack_send, *self._targets(),
-                           _mav.MAV_MISSION_OPERATION_CANCELLED, _MISSION_TYPE)
-                _LOG.info('upload stalled (%s); starting it again (%d of %d)', message,
-                          transfer + 1, _UPLOAD_PASSES)
-            # Every item went but the ACK did not come (lost, or never sent): the readback
-            # tells whether the vehicle took the mission.
-            ack_lost = code == BridgeCode.TIMEOUT and sent == len(wire) \
-                and time.monotonic() < deadline
-            if code != BridgeCode.SUCCESS and not ack_lost:
-                if transfer > 1:
-                    message = f'{message} (the last of {transfer} transfers)'
-                return UploadResult(code, message, ack, _ack_name(ack), sent,
-                                    time.monotonic() - started)
-            self._total = len(mission.items)
-            self._last_current = None
-            readback = self._download(deadline)
+            fence_said = ''
+            if mission.fence:
+                fence = self._put(fence_to_wire(mission.fence), None, deadline, _FENCE_TYPE,
+                                  compare_points)
+                if fence.ack_type == _mav.MAV_MISSION_UNSUPPORTED:
+                    fence_said = '; the vehicle takes no geofence (MAV_MISSION_UNSUPPORTED)'
+                elif not fence.ok:
+                    return replace(fence, message=f'geofence: {fence.message}; the mission '
+                                   'was not sent', duration_s=time.monotonic() - started)
+                else:
+                    fence_said = f'; geofence of {fence.items_sent} vertices verified'
+            result = self._put(wire, on_item_sent, deadline, _MISSION_TYPE,
+                               lambda a, b: compare_wire(a, b, self.config.convention),
+                               on_taken=lambda: self._taken(mission))
+        return replace(result, message=result.message + (fence_said if result.ok else ''),
+                       duration_s=time.monotonic() - started)
+
+    def _taken(self, mission: Mission) -> None:
+        self._total = len(mission.items)
+        self._last_current = None
+
+    def _put(self, wire: list[WireItem], on_item_sent, deadline: float, mission_type: int,
+             compare, on_taken=None) -> UploadResult:
+        """Transfer `wire` as `mission_type` and read it back; SUCCESS only when compare(sent,
+        read) finds no difference. A stalled transfer starts again (_UPLOAD_PASSES at most)."""
+        for transfer in range(1, _UPLOAD_PASSES + 1):
+            code, message, ack, sent = self._send_items(wire, on_item_sent, deadline,
+                                                        mission_type)
+            if transfer == _UPLOAD_PASSES or \
+                    not self._restartable(code, sent, len(wire), deadline):
+                break
+            # stalled mid-transfer: the vehicle may have ended its side; start again
+            self._send(self._conn.mav.mission_ack_send, *self._targets(),
+                       _mav.MAV_MISSION_OPERATION_CANCELLED, mission_type)
+            _LOG.info('upload stalled (%s); starting it again (%d of %d)', message,
+                      transfer + 1, _UPLOAD_PASSES)
+        # Every item went but the ACK did not come (lost, or never sent): the readback
+        # tells whether the vehicle took them.
+        ack_lost = code == BridgeCode.TIMEOUT and sent == len(wire) \
+            and time.monotonic() < deadline
+        if code != BridgeCode.SUCCESS and not ack_lost:
+            if transfer > 1:
+                message = f'{message} (the last of {transfer} transfers)'
+            return UploadResult(code, message, ack, _ack_name(ack), sent)
+        if on_taken is not None:
+            on_taken()
+        readback = self._download(deadline, mission_type)
         ack_said = f'ACK {_ack_name(ack)}' if not ack_lost else 'no MISSION_ACK came'
         if readback.code != BridgeCode.SUCCESS:
             return UploadResult(code if ack_lost else readback.code,
                                 f'{ack_said}; readback failed: {readback.message}', ack,
-                                _ack_name(ack), sent, time.monotonic() - started)
-        difference = compare_wire(wire, list(readback.items), self.config.convention)
+                                _ack_name(ack), sent)
+        difference = compare(wire, list(readback.items))
         if difference is not None:
             return UploadResult(code if ack_lost else BridgeCode.READBACK_MISMATCH,
                                 f'{ack_said}; the vehicle holds another mission: {difference}',
-                                ack, _ack_name(ack), sent, time.monotonic() - started)
+                                ack, _ack_name(ack), sent)
         return UploadResult(BridgeCode.SUCCESS,
                             f'{len(wire)} items uploaded, {ack_said}, readback verified',
-                            ack, _ack_name(ack), sent, time.monotonic() - started)
+                            ack, _ack_name(ack), sent)
 
-    def _send_items(self, wire: list[WireItem], on_item_sent, deadline: float):
+    def _send_items(self, wire: list[WireItem], on_item_sent, deadline: float,
+                    mission_type: int = _MISSION_TYPE):
         """MISSION_COUNT -> (MISSION_REQUEST_INT -> MISSION_ITEM_INT)* -> MISSION_ACK, cancelled
         at `deadline` (time.monotonic())."""
         ts, tc = self._targets()
         mav = self._conn.mav
 
         def send_count():
-            self._send(mav.mission_count_send, ts, tc, len(wire), _MISSION_TYPE)
+            self._send(mav.mission_count_send, ts, tc, len(wire), mission_type)
 
         def send_item(item: WireItem):
             self._send(mav.mission_item_int_send, ts, tc, item.seq, item.frame, item.command,
                        0, item.autocontinue, item.param1, item.param2, item.param3,
-                       item.param4, item.x, item.y, item.z, _MISSION_TYPE)
+                       item.param4, item.x, item.y, item.z, mission_type)
 
         resend = send_count
         resend()
@@ -633,7 +662,7 @@ class MavlinkLink:
             remaining = deadline - time.monotonic()
             if remaining <= 0:
                 self._send(mav.mission_ack_send, ts, tc, _mav.MAV_MISSION_OPERATION_CANCELLED,
-                           _MISSION_TYPE)
+                           mission_type)
                 return (BridgeCode.TIMEOUT,
                         f'upload cancelled at its time limit with {len(requested)} of '
                         f'{len(wire)} items taken; the vehicle was told to drop them '
@@ -641,7 +670,8 @@ class MavlinkLink:
                         'took: read the mission back or clear it before flying', None,
                         len(requested))
             msg = self._wait_reply(('MISSION_REQUEST_INT', 'MISSION_REQUEST', 'MISSION_ACK'),
-                                   min(self.config.item_timeout_s, remaining))
+                                   min(self.config.item_timeout_s, remaining),
+                                   mission_type=mission_type)
             if msg is None:
                 if time.monotonic() >= deadline:
                     continue
@@ -690,7 +720,8 @@ class MavlinkLink:
                 return DownloadResult(*not_ready)
             return self._download(started + timeout_s if timeout_s > 0 else math.inf)
 
-    def _download(self, deadline: float = math.inf) -> DownloadResult:
+    def _download(self, deadline: float = math.inf,
+                  mission_type: int = _MISSION_TYPE) -> DownloadResult:
         """MISSION_REQUEST_LIST -> MISSION_COUNT, then MISSION_REQUEST_INT for each item in
         order, each request retried; SUCCESS only when one pass read every item.
 
@@ -704,15 +735,15 @@ class MavlinkLink:
         ts, tc = self._targets()
         passes = self.config.retries + 1
         for attempt in range(1, passes + 1):
-            result = self._download_pass(deadline)
+            result = self._download_pass(deadline, mission_type)
             if result.ok:
                 self._send(self._conn.mav.mission_ack_send, ts, tc, _mav.MAV_MISSION_ACCEPTED,
-                           _MISSION_TYPE)
+                           mission_type)
                 if attempt > 1:
                     return replace(result, message=f'{result.message} ({attempt} passes)')
                 return result
             self._send(self._conn.mav.mission_ack_send, ts, tc,
-                       _mav.MAV_MISSION_OPERATION_CANCELLED, _MISSION_TYPE)
+                       _mav.MAV_MISSION_OPERATION_CANCELLED, mission_type)
             if self.state == LinkState.LOST or self._stop.is_set():
                 return result
             if time.monotonic() >= deadline:
@@ -720,22 +751,23 @@ class MavlinkLink:
                                       f'after {attempt} passes, the last: {result.message}')
         return replace(result, message=f'{result.message}, in each of {passes} passes')
 
-    def _download_pass(self, deadline: float) -> DownloadResult:
+    def _download_pass(self, deadline: float, mission_type: int) -> DownloadResult:
         ts, tc = self._targets()
         mav = self._conn.mav
         count_msg = self._request(lambda: self._send(mav.mission_request_list_send, ts, tc,
-                                                     _MISSION_TYPE), ('MISSION_COUNT',),
-                                  deadline=deadline)
+                                                     mission_type), ('MISSION_COUNT',),
+                                  deadline=deadline, mission_type=mission_type)
         if count_msg is None:
             return DownloadResult(*self._no_reply('MISSION_COUNT', self.config.retries + 1))
         items = []
         for seq in range(count_msg.count):
             # an ACCEPTED ack here is a late or repeated one of the upload, not an answer
             msg = self._request(
-                lambda s=seq: self._send(mav.mission_request_int_send, ts, tc, s, _MISSION_TYPE),
+                lambda s=seq: self._send(mav.mission_request_int_send, ts, tc, s, mission_type),
                 ('MISSION_ITEM_INT', 'MISSION_ACK'),
                 accept=lambda m, s=seq: m.seq == s if m.get_type() == 'MISSION_ITEM_INT'
-                else m.type != _mav.MAV_MISSION_ACCEPTED, deadline=deadline)
+                else m.type != _mav.MAV_MISSION_ACCEPTED, deadline=deadline,
+                mission_type=mission_type)
             if msg is None:
                 return DownloadResult(*self._no_reply(f'item {seq}', self.config.retries + 1))
             if msg.get_type() == 'MISSION_ACK':
@@ -748,13 +780,14 @@ class MavlinkLink:
         return DownloadResult(BridgeCode.SUCCESS, f'{len(items)} items', tuple(items))
 
     def _request(self, send: Callable[[], None], kinds: tuple[str, ...], accept=None,
-                 deadline: float = math.inf):
+                 deadline: float = math.inf, mission_type: int = _MISSION_TYPE):
         for _ in range(self.config.retries + 1):
             remaining = deadline - time.monotonic()
             if remaining <= 0:
                 break
             send()
-            msg = self._wait_reply(kinds, min(self.config.item_timeout_s, remaining), accept)
+            msg = self._wait_reply(kinds, min(self.config.item_timeout_s, remaining), accept,
+                                   mission_type)
             if msg is not None or self.state == LinkState.LOST:
                 return msg
         return None

@@ -44,19 +44,20 @@ class MissionItem:
 
 
 @dataclass(frozen=True)
-class Mission:
-    """Home (altitude AMSL, NaN when unknown) and the flight items; home is NOT among the
-    items."""
-
-    home_lat: float
-    home_lon: float
-    home_alt_amsl: float
-    items: tuple[MissionItem, ...]
-
-
-@dataclass(frozen=True)
 class Geofence:
     """One fence polygon as (lat, lon) vertices; inclusion keeps the vehicle inside it."""
 
     polygon: tuple[tuple[float, float], ...]
     inclusion: bool = True
+
+
+@dataclass(frozen=True)
+class Mission:
+    """Home (altitude AMSL, NaN when unknown) and the flight items; home is NOT among the
+    items. `fence`: the geofence uploaded with it (MAV_MISSION_TYPE_FENCE), none when empty."""
+
+    home_lat: float
+    home_lon: float
+    home_alt_amsl: float
+    items: tuple[MissionItem, ...]
+    fence: tuple[Geofence, ...] = ()

@@ -18,16 +18,18 @@ from __future__ import annotations
 
 import math
 import struct
-from typing import NamedTuple
+from typing import NamedTuple, Sequence
 
 from .errors import BridgeCode, BridgeError
 from .mission import (MAV_CMD_NAV_LAND, MAV_CMD_NAV_LOITER_TURNS, MAV_CMD_NAV_TAKEOFF,
                       MAV_CMD_NAV_WAYPOINT, MAV_FRAME_GLOBAL, MAV_FRAME_GLOBAL_INT,
                       MAV_FRAME_GLOBAL_RELATIVE_ALT, MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
-                      MAV_FRAME_GLOBAL_TERRAIN_ALT, MAV_FRAME_GLOBAL_TERRAIN_ALT_INT, Mission,
-                      MissionItem)
+                      MAV_FRAME_GLOBAL_TERRAIN_ALT, MAV_FRAME_GLOBAL_TERRAIN_ALT_INT, Geofence,
+                      Mission, MissionItem)
 
 CONVENTIONS = ('ardupilot', 'px4')
+_FENCE_INCLUSION = 5001   # MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION
+_FENCE_EXCLUSION = 5002   # MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION
 _ARDUPILOT_NO_P2_P4 = (MAV_CMD_NAV_WAYPOINT, MAV_CMD_NAV_TAKEOFF, MAV_CMD_NAV_LAND)
 _ARDUPILOT_MAX_LOITER_RADIUS_M = 255
 _ARDUPILOT_ALT_RESOLUTION_M = 0.01
@@ -72,6 +74,37 @@ def to_wire(mission: Mission, convention: str = 'ardupilot') -> list[WireItem]:
                      float(item.alt))
             for seq, item in enumerate(items)]
     return [_as_ardupilot_stores(item) for item in wire] if convention == 'ardupilot' else wire
+
+
+def fence_to_wire(fences: Sequence[Geofence]) -> list[WireItem]:
+    """The MAV_MISSION_TYPE_FENCE items of `fences`: each polygon vertex a
+    NAV_FENCE_POLYGON_VERTEX_INCLUSION (or _EXCLUSION) with the polygon's vertex count in
+    param1 (https://mavlink.io/en/services/geofence.html)."""
+    wire: list[WireItem] = []
+    for fence in fences:
+        if len(fence.polygon) < 3:
+            raise BridgeError(BridgeCode.INVALID_MISSION,
+                              f'a fence polygon needs 3 vertices, got {len(fence.polygon)}')
+        command = _FENCE_INCLUSION if fence.inclusion else _FENCE_EXCLUSION
+        for lat, lon in fence.polygon:
+            wire.append(WireItem(len(wire), MAV_FRAME_GLOBAL, command, 1,
+                                 float(len(fence.polygon)), 0.0, 0.0, 0.0, _to_int7(lat),
+                                 _to_int7(lon), 0.0))
+    return wire
+
+
+def compare_points(sent: list[WireItem], got: list[WireItem]) -> str | None:
+    """None when the vehicle holds the fence (or rally) items sent: command, vertex count and
+    position exact; what else a fence item carries is not used, and autopilots differ in it."""
+    if len(sent) != len(got):
+        return f'vehicle holds {len(got)} items, {len(sent)} were sent'
+    for a, b in zip(sent, got):
+        for name in ('seq', 'command', 'x', 'y'):
+            if getattr(a, name) != getattr(b, name):
+                return f'item {a.seq}: {name} sent {getattr(a, name)}, read {getattr(b, name)}'
+        if round(b.param1) != a.param1:
+            return f'item {a.seq}: vertex count sent {a.param1:g}, read {b.param1:g}'
+    return None
 
 
 def _as_ardupilot_stores(item: WireItem) -> WireItem:
