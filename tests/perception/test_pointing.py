@@ -122,7 +122,7 @@ def test_registry():
 
 def test_backend_failure_is_wrapped():
     class Broken(type(make_backend('classical'))):
-        def _point(self, image_rgb, labels, unused):
+        def _point(self, image_rgb, labels, unused, metres_per_px):
             raise RuntimeError('boom')
     backend = Broken()
     backend.load()

@@ -201,10 +201,12 @@ class PointingNode(Node):
         """Point at `labels`; objects of `obstacle_labels` get a region (grown or a disc).
         What the backend could not use is appended to `notes`."""
         h, w = image.shape[:2]
+        metres_per_px = None if georef is None else \
+            math.sqrt(math.prod(georef.metres_per_pixel()))
         # A VLM may point at the far edge (100 %): keep every point on the tile's pixels.
         found = [dataclasses.replace(o, x=min(max(o.x, 0.0), w - _EDGE_PX),
                                      y=min(max(o.y, 0.0), h - _EDGE_PX))
-                 for o in self._backend.get().point(image, labels, notes)]
+                 for o in self._backend.get().point(image, labels, notes, metres_per_px)]
         obstacles = [o for o in found if o.label in obstacle_labels]
         params = RegionParams(
             fallback_radius_px=int(round(self.get_parameter('obstacle_radius_px').value)))

@@ -43,24 +43,30 @@ class PointingBackend(LoadOnce):
         self.max_side_px = int(max_side_px)
 
     def point(self, image_rgb: np.ndarray, labels: list[str],
-              notes: list[str] | None = None) -> list[PointedObject]:
+              notes: list[str] | None = None,
+              metres_per_px: float | None = None) -> list[PointedObject]:
         """Points at every object of each label in ``image_rgb`` (HxWx3 uint8 RGB).
 
         Labels may be any synonym ("lakes"); results carry canonical labels. An empty result is
         a valid answer (nothing found). What a backend could not use (e.g. a part of a model's
         reply that is not a point on the image) is logged and, when ``notes`` is given,
-        appended to it, one line each, so that nothing is left out unsaid. Raises
-        PerceptionError: NOT_READY before load(), BAD_IMAGE, UNKNOWN_LABEL, INVALID_INPUT (no
-        labels), BACKEND_FAILURE, TIMEOUT.
+        appended to it, one line each, so that nothing is left out unsaid. ``metres_per_px`` is
+        the ground size of a pixel when known (from the geo-reference); backends whose
+        parameters are in metres use it, the others ignore it. Raises PerceptionError:
+        NOT_READY before load(), BAD_IMAGE, UNKNOWN_LABEL, INVALID_INPUT (no labels, a ground
+        resolution that is not a positive number), BACKEND_FAILURE, TIMEOUT.
         """
         if not self._ready:
             raise PerceptionError(PerceptionCode.NOT_READY,
                                   f'{self.name}: backend not loaded yet (call load())')
         validate_image(image_rgb, self.max_side_px)
         canonical = self.check_labels(labels)
+        if metres_per_px is not None and not (np.isfinite(metres_per_px) and metres_per_px > 0):
+            raise PerceptionError(PerceptionCode.INVALID_INPUT,
+                                  f'metres_per_px must be a positive number, got {metres_per_px}')
         unused = []
         try:
-            found = self._point(image_rgb, canonical, unused)
+            found = self._point(image_rgb, canonical, unused, metres_per_px)
         except PerceptionError:
             raise
         except Exception as exc:
@@ -93,7 +99,7 @@ class PointingBackend(LoadOnce):
                 canonical.append(name)
         return canonical
 
-    def _point(self, image_rgb: np.ndarray, labels: list[str],
-               unused: list[str]) -> list[PointedObject]:
+    def _point(self, image_rgb: np.ndarray, labels: list[str], unused: list[str],
+               metres_per_px: float | None) -> list[PointedObject]:
         """The objects of canonical ``labels``; appends what could not be used to ``unused``."""
         raise NotImplementedError

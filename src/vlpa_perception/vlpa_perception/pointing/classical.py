@@ -1,36 +1,47 @@
 """The embedded default backend: OpenCV on RGB satellite tiles, no model weights.
 
+Sizes are in metres. The tile is resampled to the working grid of ``work_m_per_px`` (1.5 m/px,
+the resolution the cues were made for) from its own ground resolution, the ``metres_per_px``
+given to :meth:`point` (a tile without one is taken to be on the working grid already; within
+5 % of it a tile is not resampled); points and outlines are mapped back to the tile's pixels.
+The work is linear in the pixels of the working grid: whole-image filters, then per connected
+component only its bounding box.
+
 What it does:
 
 * ``water``: smooth (low local standard deviation), dark, not-yellow regions of at least
-  ``min_water_px`` pixels, darker than the tile's typical ground by ``water_darkness``; one point
+  ``min_water_m2``, darker than the tile's typical ground by ``water_darkness``; one point
   per water body (its most interior pixel) and its outline as the region.
 * ``building``: compact blobs that stand out from the local background (median over
-  ``background_px``) by brightness (bright or dark roofs) or colour (red, blue roofs), of
-  ``min_building_px``..``max_building_px`` pixels, filling their minimum-area rectangle well,
+  ``background_m``) by brightness (bright or dark roofs) or colour (red, blue roofs), of
+  ``min_building_m2``..``max_building_m2``, filling their minimum-area rectangle well,
   not too elongated, not green (vegetation), not water, dark ones only with a uniform
   interior (``dark_max_texture``) and a near-rectangular outline (``dark_min_fill``), with
-  vegetation on at least ``min_vegetation_ring`` of a ring 4-12 px around them (houses stand
+  vegetation on at least ``min_vegetation_ring`` of a ring 6-18 m around them (houses stand
   in yards; blobs in leafless woods, parking lots and bare fields mostly do not); the point is
   the blob centroid and the region its rotated rectangle.
 * large ``building`` roofs (warehouses, schools, barns; too big for the local background):
   bright (Lab L above ``large_min_lightness``), grey (chroma below ``large_max_chroma``),
-  smooth (``large_max_texture``) regions of ``large_min_px``..``large_max_px`` pixels that fill
+  smooth (``large_max_texture``) regions of ``large_min_m2``..``large_max_m2`` that fill
   their minimum-area rectangle well (``large_min_fill``); the point is the centroid (or the
   most interior pixel of an L-shaped roof). Small blobs on a large roof are dropped.
 
-Honest limits: it does not know what a building is. Its thresholds suit nadir tiles of about
-1-2 m/px in daylight (like the benchmark's); it misses roofs with the colour of the ground and
+Honest limits: it does not know what a building is. Its cues suit nadir daylight tiles; finer
+tiles lose their detail on the working grid and tiles much coarser than it hold houses of a few
+pixels, which it mostly misses. It misses roofs with the colour of the ground and
 low-contrast ponds and large dark roofs, merges adjacent buildings, and can take vehicles,
 bright bare soil, concrete yards, silos or hay bales for buildings and deep shadows for water.
 Other labels are not supported (use a VLM backend). It is fast (~0.1 s per 512x512 tile on
-one core). Its defaults were tuned on the nano30 tiles 1-20 (see ``vlpa bench perception``),
-so its figures there are not held-out figures.
+one core). Its defaults were tuned on the nano30 tiles 1-20 (see ``vlpa bench perception``,
+whose ``--cv`` gives held-out figures).
 """
 import cv2
 import numpy as np
 
 from .base import PointedObject, PointingBackend
+
+WORK_M_PER_PX = 1.5
+_RESAMPLE_TOLERANCE = 0.05
 
 
 class ClassicalBackend(PointingBackend):
@@ -39,42 +50,62 @@ class ClassicalBackend(PointingBackend):
     name = 'classical'
     supported_labels = frozenset({'building', 'water'})
 
-    def __init__(self, min_building_px: int = 25, max_building_px: int = 2500,
-                 background_px: int = 31, bright_contrast: float = 40.0,
+    def __init__(self, min_building_m2: float = 56.25, max_building_m2: float = 5625.0,
+                 background_m: float = 46.5, bright_contrast: float = 40.0,
                  dark_contrast: float = 40.0, colour_contrast: float = 22.0,
                  min_fill: float = 0.5, max_aspect: float = 4.0,
-                 min_water_px: int = 300, water_darkness: float = 30.0,
+                 min_water_m2: float = 675.0, water_darkness: float = 30.0,
                  water_max_texture: float = 4.0, dark_max_texture: float = 10.0,
                  dark_min_fill: float = 0.7, min_vegetation_ring: float = 0.1,
-                 large_min_px: int = 500, large_max_px: int = 60000,
+                 large_min_m2: float = 1125.0, large_max_m2: float = 135000.0,
                  large_min_lightness: float = 185.0, large_max_chroma: float = 14.0,
-                 large_max_texture: float = 6.0, large_min_fill: float = 0.6, **kwargs):
+                 large_max_texture: float = 6.0, large_min_fill: float = 0.6,
+                 work_m_per_px: float = WORK_M_PER_PX, **kwargs):
         super().__init__(**kwargs)
-        self.min_building_px = int(min_building_px)
-        self.max_building_px = int(max_building_px)
-        self.background_px = int(background_px) | 1
+        self.work_m_per_px = float(work_m_per_px)
+        pixel_m2 = self.work_m_per_px ** 2
+        self.min_building_px = float(min_building_m2) / pixel_m2
+        self.max_building_px = float(max_building_m2) / pixel_m2
+        self.background_px = int(round(float(background_m) / self.work_m_per_px)) | 1
         self.bright_contrast = float(bright_contrast)
         self.dark_contrast = float(dark_contrast)
         self.colour_contrast = float(colour_contrast)
         self.min_fill = float(min_fill)
         self.max_aspect = float(max_aspect)
-        self.min_water_px = int(min_water_px)
+        self.min_water_px = float(min_water_m2) / pixel_m2
         self.water_darkness = float(water_darkness)
         self.water_max_texture = float(water_max_texture)
         self.dark_max_texture = float(dark_max_texture)
         self.dark_min_fill = float(dark_min_fill)
         self.min_vegetation_ring = float(min_vegetation_ring)
-        self.large_min_px = int(large_min_px)
-        self.large_max_px = int(large_max_px)
+        self.large_min_px = float(large_min_m2) / pixel_m2
+        self.large_max_px = float(large_max_m2) / pixel_m2
         self.large_min_lightness = float(large_min_lightness)
         self.large_max_chroma = float(large_max_chroma)
         self.large_max_texture = float(large_max_texture)
         self.large_min_fill = float(large_min_fill)
 
-    def _point(self, image_rgb: np.ndarray, labels: list[str],
-               unused: list[str]) -> list[PointedObject]:
+    def _point(self, image_rgb: np.ndarray, labels: list[str], unused: list[str],
+               metres_per_px: float | None) -> list[PointedObject]:
+        height, width = image_rgb.shape[:2]
+        scale = (metres_per_px or self.work_m_per_px) / self.work_m_per_px
+        if abs(scale - 1.0) <= _RESAMPLE_TOLERANCE:
+            return self._detect(image_rgb, labels)
+        size = (max(int(round(width * scale)), 1), max(int(round(height * scale)), 1))
+        work = cv2.resize(image_rgb, size,
+                          interpolation=cv2.INTER_AREA if scale < 1.0 else cv2.INTER_LINEAR)
+        factor = np.array([width / size[0], height / size[1]])
+        found = []
+        for obj in self._detect(work, labels):
+            x, y = (np.array([obj.x, obj.y]) + 0.5) * factor - 0.5
+            region = None if obj.region is None else \
+                np.round((obj.region + 0.5) * factor - 0.5).astype(np.int32)
+            found.append(PointedObject(obj.label, float(x), float(y), obj.score, region))
+        return found
+
+    def _detect(self, image_rgb, labels):
         lab = cv2.cvtColor(image_rgb, cv2.COLOR_RGB2LAB)
-        water_mask, water = self._water(image_rgb, lab)
+        water_mask, water = self._water(lab)
         found = []
         if 'building' in labels:
             large, roofs = self._large_roofs(lab, water_mask)
@@ -84,7 +115,7 @@ class ClassicalBackend(PointingBackend):
             found += water
         return found
 
-    def _water(self, image_rgb, lab):
+    def _water(self, lab):
         lightness = lab[:, :, 0].astype(np.float32)
         smooth = cv2.GaussianBlur(lightness, (3, 3), 0)
         mean = cv2.blur(smooth, (7, 7))
@@ -96,25 +127,25 @@ class ClassicalBackend(PointingBackend):
         mask = cv2.morphologyEx(mask, cv2.MORPH_CLOSE, np.ones((5, 5), np.uint8))
         mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
         count, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
+        mean_lightness = np.bincount(labels.ravel(), lightness.ravel(), count) / \
+            np.maximum(stats[:, cv2.CC_STAT_AREA], 1)
         keep = np.zeros_like(mask)
         objects = []
         for index in range(1, count):
             area = stats[index, cv2.CC_STAT_AREA]
             if area < self.min_water_px:
                 continue
-            component = (labels == index).astype(np.uint8)
-            contours, _ = cv2.findContours(component, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
-            contour = max(contours, key=cv2.contourArea)
+            component, (x0, y0) = _component(labels, stats, index)
+            contour = _outline(component, (x0, y0))
             (_, (w, h), _) = cv2.minAreaRect(contour)
             if area < 2000 and area > 0.85 * w * h:
                 continue
-            keep |= component
-            distance = cv2.distanceTransform(component, cv2.DIST_L2, 5)
-            y, x = np.unravel_index(int(np.argmax(distance)), distance.shape)
-            darkness = (ground - float(lightness[labels == index].mean())) / 100.0
+            keep[y0:y0 + component.shape[0], x0:x0 + component.shape[1]] |= component
+            x, y = _most_interior(component, (x0, y0))
+            darkness = (ground - float(mean_lightness[index])) / 100.0
             outline = cv2.approxPolyDP(contour, 1.5, True).reshape(-1, 2).astype(np.int32)
-            objects.append(PointedObject('water', float(x), float(y),
-                                         float(np.clip(darkness, 0.0, 1.0)), outline))
+            objects.append(PointedObject('water', x, y, float(np.clip(darkness, 0.0, 1.0)),
+                                         outline))
         return keep, objects
 
     def _buildings(self, image_rgb, lab, water_mask):
@@ -197,19 +228,40 @@ class ClassicalBackend(PointingBackend):
             area = stats[index, cv2.CC_STAT_AREA]
             if not self.large_min_px <= area <= self.large_max_px:
                 continue
-            component = (labels == index).astype(np.uint8)
-            contours, _ = cv2.findContours(component, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
-            rect = cv2.minAreaRect(max(contours, key=cv2.contourArea))
+            component, (x0, y0) = _component(labels, stats, index)
+            rect = cv2.minAreaRect(_outline(component, (x0, y0)))
             (_, (w, h), _) = rect
             w, h = w + 1.0, h + 1.0
             fill = area / (w * h)
             if fill < self.large_min_fill or max(w, h) / min(w, h) > self.max_aspect:
                 continue
             cx, cy = centroids[index]
-            if not component[int(cy), int(cx)]:
-                distance = cv2.distanceTransform(component, cv2.DIST_L2, 5)
-                cy, cx = np.unravel_index(int(np.argmax(distance)), distance.shape)
-            roofs |= component
+            if labels[int(cy), int(cx)] != index:
+                cx, cy = _most_interior(component, (x0, y0))
+            roofs[y0:y0 + component.shape[0], x0:x0 + component.shape[1]] |= component
             objects.append(PointedObject('building', float(cx), float(cy), float(fill),
                                          np.round(cv2.boxPoints(rect)).astype(np.int32)))
         return objects, cv2.dilate(roofs, np.ones((7, 7), np.uint8)).astype(bool)
+
+
+def _component(labels: np.ndarray, stats: np.ndarray, index: int):
+    """Component `index` as a uint8 mask of its bounding box grown by 1 px (clipped to the
+    image), and the box's top-left (x, y)."""
+    left, top, width, height = stats[index, :4]
+    x0, y0 = max(left - 1, 0), max(top - 1, 0)
+    window = labels[y0:top + height + 1, x0:left + width + 1]
+    return (window == index).astype(np.uint8), (int(x0), int(y0))
+
+
+def _outline(component: np.ndarray, offset) -> np.ndarray:
+    """The largest external contour of a component mask, in image pixels."""
+    contours, _ = cv2.findContours(component, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE,
+                                   offset=offset)
+    return max(contours, key=cv2.contourArea)
+
+
+def _most_interior(component: np.ndarray, offset) -> tuple[float, float]:
+    """(x, y) in image pixels of the component pixel farthest from its edge."""
+    distance = cv2.distanceTransform(component, cv2.DIST_L2, 5)
+    y, x = np.unravel_index(int(np.argmax(distance)), distance.shape)
+    return float(x + offset[0]), float(y + offset[1])

@@ -113,8 +113,8 @@ class DetectorBackend(TransformersBackend):
         with torch.inference_mode():
             return self.model(**inputs)
 
-    def _point(self, image_rgb: np.ndarray, labels: list[str],
-               unused: list[str]) -> list[PointedObject]:
+    def _point(self, image_rgb: np.ndarray, labels: list[str], unused: list[str],
+               metres_per_px: float | None) -> list[PointedObject]:
         height, width = image_rgb.shape[:2]
         found = []
         for label, result in self._detect(image_rgb, labels):

@@ -45,8 +45,8 @@ class MolmoBackend(TransformersVLMBackend):
         new_tokens = output[0, inputs['input_ids'].size(1):]
         return self.processor.tokenizer.decode(new_tokens, skip_special_tokens=True)
 
-    def _point(self, image_rgb: np.ndarray, labels: list[str],
-               unused: list[str]) -> list[PointedObject]:
+    def _point(self, image_rgb: np.ndarray, labels: list[str], unused: list[str],
+               metres_per_px: float | None) -> list[PointedObject]:
         height, width = image_rgb.shape[:2]
         found = []
         for label in labels:

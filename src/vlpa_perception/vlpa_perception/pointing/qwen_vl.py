@@ -44,8 +44,8 @@ class QwenVLBackend(TransformersVLMBackend):
         self.relative_coords = model_type.startswith('qwen3_vl')
         self.processor = self._load_processor()
 
-    def _point(self, image_rgb: np.ndarray, labels: list[str],
-               unused: list[str]) -> list[PointedObject]:
+    def _point(self, image_rgb: np.ndarray, labels: list[str], unused: list[str],
+               metres_per_px: float | None) -> list[PointedObject]:
         height, width = image_rgb.shape[:2]
         found = []
         for label in labels:

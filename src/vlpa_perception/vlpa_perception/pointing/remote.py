@@ -140,8 +140,8 @@ class RemoteBackend(PointingBackend):
         if self.check_on_load:
             self.endpoint.check_model()
 
-    def _point(self, image_rgb: np.ndarray, labels: list[str],
-               unused: list[str]) -> list[PointedObject]:
+    def _point(self, image_rgb: np.ndarray, labels: list[str], unused: list[str],
+               metres_per_px: float | None) -> list[PointedObject]:
         ok, png = cv2.imencode('.png', cv2.cvtColor(image_rgb, cv2.COLOR_RGB2BGR))
         if not ok:
             raise PerceptionError(PerceptionCode.BAD_IMAGE, 'image could not be PNG-encoded')
