@@ -13,15 +13,15 @@ resolution from its geo-reference.
 
 ``--cv K`` (classical only) adds leave-tiles-out cross-validation: the tiles are cut into K
 folds of consecutive tile numbers; for each fold the parameter set (the defaults and
-``--candidates`` random variations of them, the same for every fold) with the lowest mean KNN
-on the other K-1 folds is picked and scored on the held-out fold. Printed per fold and as
+``--candidates`` random sets drawn from TUNED_RANGES, the same for every fold) with the lowest
+mean KNN on the other K-1 folds is picked and scored on the held-out fold. Printed per fold and as
 mean / median / worst tile, beside the in-sample figure (the set picked on all tiles, scored on
 them) and Molmo's points on the same tiles.
 """
 import argparse
 import csv
 from dataclasses import dataclass
-import inspect
+import logging
 import os
 from pathlib import Path
 import platform
@@ -44,9 +44,16 @@ MATCH_RADIUS_M = 30.0
 # The tuning objective of a tile where nothing was found (KNN is undefined there): about the
 # diagonal of a nano30 tile, worse than any answer with points.
 EMPTY_TILE_KNN_M = 1000.0
-TUNED_PARAMETERS = ('bright_contrast', 'dark_contrast', 'colour_contrast', 'min_fill',
-                    'min_vegetation_ring', 'min_building_m2', 'max_building_m2',
-                    'dark_max_texture', 'dark_min_fill', 'large_min_lightness', 'max_aspect')
+# The ranges the random parameter sets of --cv are drawn from (uniformly).
+TUNED_RANGES = {
+    'bright_contrast': (25.0, 60.0), 'dark_contrast': (25.0, 70.0),
+    'colour_contrast': (14.0, 35.0), 'min_fill': (0.35, 0.7), 'max_aspect': (3.0, 6.0),
+    'min_vegetation_ring': (0.0, 0.3), 'min_building_m2': (30.0, 120.0),
+    'max_building_m2': (3000.0, 8000.0), 'dark_max_texture': (6.0, 16.0),
+    'dark_min_fill': (0.55, 0.85), 'large_min_m2': (200.0, 1500.0),
+    'large_min_lightness': (160.0, 215.0), 'large_max_chroma': (8.0, 22.0),
+    'large_max_texture': (3.0, 10.0), 'large_min_fill': (0.45, 0.8), 'smooth_m': (0.0, 1.5),
+}
 
 Pixels = list[tuple[float, float]]
 
@@ -159,16 +166,10 @@ class ClassicalTuner:
 
 
 def classical_candidates(count: int, seed: int = 0) -> list[dict]:
-    """The defaults, then `count` sets with each tuned parameter scaled by 0.7..1.4."""
-    defaults = {name: p.default for name, p in
-                inspect.signature(ClassicalBackend.__init__).parameters.items()
-                if name in TUNED_PARAMETERS}
+    """The defaults, then `count` sets drawn uniformly from TUNED_RANGES."""
     rng = np.random.default_rng(seed)
-    sets = [{}]
-    for _ in range(count):
-        sets.append({name: float(value * np.exp(rng.uniform(np.log(0.7), np.log(1.4))))
-                     for name, value in defaults.items()})
-    return sets
+    return [{}] + [{name: float(rng.uniform(lo, hi)) for name, (lo, hi) in TUNED_RANGES.items()}
+                   for _ in range(count)]
 
 
 def _georefs(data: Path) -> dict[int, GeoReference]:
@@ -230,6 +231,7 @@ def _report(what: str, scores: list[TileScore]) -> None:
 
 
 def _run_cv(tiles: list[BenchTile], molmo: dict[int, Pixels], args) -> None:
+    logging.getLogger('vlpa_perception.loading').setLevel(logging.WARNING)
     tuner = ClassicalTuner(classical_candidates(args.candidates))
     started = time.perf_counter()
     folds = cross_validate(tiles, tuner, args.cv)
@@ -244,6 +246,9 @@ def _run_cv(tiles: list[BenchTile], molmo: dict[int, Pixels], args) -> None:
     chosen, detect = tuner(tiles)
     _report('held out, all folds:', held_out)
     _report(f'in-sample ({chosen}):', [score(detect(t), t) for t in tiles])
+    params = tuner.candidates[int(chosen.split()[1])]
+    print('  its parameters: ' + (', '.join(f'{k}={v:.3g}' for k, v in params.items())
+                                  or 'the defaults'))
     _report('defaults, in-sample:', [score(tuner.detect(0, t), t) for t in tiles])
     if molmo:
         _report('Molmo-7B-O points, same tiles:',

@@ -7,7 +7,8 @@ given to :meth:`point` (a tile without one is taken to be on the working grid al
 The work is linear in the pixels of the working grid: whole-image filters, then per connected
 component only its bounding box.
 
-What it does:
+What it does, on the working grid smoothed by a Gaussian of ``smooth_m`` (sensor noise and
+JPEG blocks otherwise pass for texture):
 
 * ``water``: smooth (low local standard deviation), dark, not-yellow regions of at least
   ``min_water_m2``, darker than the tile's typical ground by ``water_darkness``; one point
@@ -60,7 +61,7 @@ class ClassicalBackend(PointingBackend):
                  large_min_m2: float = 1125.0, large_max_m2: float = 135000.0,
                  large_min_lightness: float = 185.0, large_max_chroma: float = 14.0,
                  large_max_texture: float = 6.0, large_min_fill: float = 0.6,
-                 work_m_per_px: float = WORK_M_PER_PX, **kwargs):
+                 smooth_m: float = 0.0, work_m_per_px: float = WORK_M_PER_PX, **kwargs):
         super().__init__(**kwargs)
         self.work_m_per_px = float(work_m_per_px)
         pixel_m2 = self.work_m_per_px ** 2
@@ -84,6 +85,7 @@ class ClassicalBackend(PointingBackend):
         self.large_max_chroma = float(large_max_chroma)
         self.large_max_texture = float(large_max_texture)
         self.large_min_fill = float(large_min_fill)
+        self.smooth_px = float(smooth_m) / self.work_m_per_px
 
     def _point(self, image_rgb: np.ndarray, labels: list[str], unused: list[str],
                metres_per_px: float | None) -> list[PointedObject]:
@@ -104,6 +106,8 @@ class ClassicalBackend(PointingBackend):
         return found
 
     def _detect(self, image_rgb, labels):
+        if self.smooth_px > 0.0:
+            image_rgb = cv2.GaussianBlur(image_rgb, (0, 0), self.smooth_px)
         lab = cv2.cvtColor(image_rgb, cv2.COLOR_RGB2LAB)
         water_mask, water = self._water(lab)
         found = []
