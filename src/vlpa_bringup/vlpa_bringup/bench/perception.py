@@ -12,9 +12,9 @@ printed beside it. Home is not part of either point set. Each backend gets the t
 resolution from its geo-reference.
 
 ``--cv K`` (classical only) adds leave-tiles-out cross-validation: the tiles are cut into K
-folds of consecutive tile numbers; for each fold the parameter set (the defaults and
-``--candidates`` random sets drawn from TUNED_RANGES, the same for every fold) with the lowest
-mean KNN on the other K-1 folds is picked and scored on the held-out fold. Printed per fold and as
+folds of consecutive tile numbers; for each fold the parameter set (of ``--candidates`` random
+sets drawn from TUNED_RANGES, the same for every fold) with the lowest mean KNN on the other
+K-1 folds is picked and scored on the held-out fold. Printed per fold and as
 mean / median / worst tile, beside the in-sample figure (the set picked on all tiles, scored on
 them) and Molmo's points on the same tiles.
 """
@@ -53,6 +53,7 @@ TUNED_RANGES = {
     'dark_min_fill': (0.55, 0.85), 'large_min_m2': (200.0, 1500.0),
     'large_min_lightness': (160.0, 215.0), 'large_max_chroma': (8.0, 22.0),
     'large_max_texture': (3.0, 10.0), 'large_min_fill': (0.45, 0.8), 'smooth_m': (0.0, 1.5),
+    'min_score': (0.0, 0.4),
 }
 
 Pixels = list[tuple[float, float]]
@@ -157,19 +158,24 @@ class ClassicalTuner:
             self._found[key] = [(o.x, o.y) for o in found]
         return self._found[key]
 
-    def __call__(self, tiles: list[BenchTile]):
+    def best(self, tiles: list[BenchTile]) -> tuple[int, float]:
+        """The set with the lowest mean KNN on `tiles`, and that mean."""
         means = [statistics.fmean(score(self.detect(c, t), t).objective for t in tiles)
                  for c in range(len(self.candidates))]
         best = int(np.argmin(means))
-        return (f'set {best} (train KNN {means[best]:.1f} m)',
-                lambda tile: self.detect(best, tile))
+        return best, means[best]
+
+    def __call__(self, tiles: list[BenchTile]):
+        best, mean = self.best(tiles)
+        return f'set {best} (train KNN {mean:.1f} m)', lambda tile: self.detect(best, tile)
 
 
 def classical_candidates(count: int, seed: int = 0) -> list[dict]:
-    """The defaults, then `count` sets drawn uniformly from TUNED_RANGES."""
+    """`count` parameter sets drawn uniformly from TUNED_RANGES (they do not depend on any
+    tile, so no held-out tile has a say in which sets a fold chooses from)."""
     rng = np.random.default_rng(seed)
-    return [{}] + [{name: float(rng.uniform(lo, hi)) for name, (lo, hi) in TUNED_RANGES.items()}
-                   for _ in range(count)]
+    return [{name: float(rng.uniform(lo, hi)) for name, (lo, hi) in TUNED_RANGES.items()}
+            for _ in range(count)]
 
 
 def _georefs(data: Path) -> dict[int, GeoReference]:
@@ -230,26 +236,27 @@ def _report(what: str, scores: list[TileScore]) -> None:
           f'{_matches(scores)}')
 
 
-def _run_cv(tiles: list[BenchTile], molmo: dict[int, Pixels], args) -> None:
+def _run_cv(tiles: list[BenchTile], molmo: dict[int, Pixels], defaults: list[TileScore],
+            args) -> None:
     logging.getLogger('vlpa_perception.loading').setLevel(logging.WARNING)
     tuner = ClassicalTuner(classical_candidates(args.candidates))
     started = time.perf_counter()
     folds = cross_validate(tiles, tuner, args.cv)
     print(f'\ncross-validation: {args.cv} folds, {len(tuner.candidates)} classical parameter '
-          f'sets (0 = defaults), {time.perf_counter() - started:.0f} s')
+          f'sets, {time.perf_counter() - started:.0f} s')
     held_out = []
     for number, fold in enumerate(folds, 1):
         held_out += fold.scores
         tiles_text = ','.join(str(i) for i in fold.test_tiles)
         print(f'fold {number} (tiles {tiles_text}): {fold.chosen}; held-out KNN papers '
               f'{_summary([s.knn_papers for s in fold.scores])}')
-    chosen, detect = tuner(tiles)
+    best, _ = tuner.best(tiles)
     _report('held out, all folds:', held_out)
-    _report(f'in-sample ({chosen}):', [score(detect(t), t) for t in tiles])
-    params = tuner.candidates[int(chosen.split()[1])]
-    print('  its parameters: ' + (', '.join(f'{k}={v:.3g}' for k, v in params.items())
-                                  or 'the defaults'))
-    _report('defaults, in-sample:', [score(tuner.detect(0, t), t) for t in tiles])
+    _report(f'in-sample (set {best}, picked on all tiles):',
+            [score(tuner.detect(best, t), t) for t in tiles])
+    print('  its parameters: ' + ', '.join(f'{k}={v:.3g}'
+                                           for k, v in tuner.candidates[best].items()))
+    _report('defaults, in-sample:', defaults)
     if molmo:
         _report('Molmo-7B-O points, same tiles:',
                 [score(molmo.get(t.index, []), t) for t in tiles])
@@ -264,8 +271,8 @@ def main(argv=None) -> int:
     parser.add_argument('--repeat', type=int, default=3, help='timing runs per tile (median)')
     parser.add_argument('--cv', type=int, default=0,
                         help='leave-tiles-out cross-validation folds (classical only; 0: none)')
-    parser.add_argument('--candidates', type=int, default=24,
-                        help='random parameter sets tried beside the defaults in --cv')
+    parser.add_argument('--candidates', type=int, default=100,
+                        help='random parameter sets --cv chooses from')
     args = parser.parse_args(argv)
     if not list((args.data / 'images').glob('*.jpg')):
         print(f'no tiles in {args.data / "images"}')
@@ -306,8 +313,9 @@ def main(argv=None) -> int:
     print(f'published UAV-VLA KNN mean (30 tiles, its planned path vs human): '
           f'{PAPER_UAV_VLA_KNN_MEAN_M:.2f} m')
     if args.backend == 'classical':
-        print('note: the classical defaults were tuned on tiles 1-20, so these are not '
-              'held-out figures' + ('' if args.cv else ' (--cv gives held-out ones)'))
+        print('note: the classical defaults are the parameter set --cv 5 picks on all of '
+              'tiles 1-20: these are in-sample figures' +
+              ('' if args.cv else ' (--cv gives held-out ones)'))
     if args.cv:
-        _run_cv(tiles, molmo, args)
+        _run_cv(tiles, molmo, ours, args)
     return 0

@@ -23,9 +23,12 @@ JPEG blocks otherwise pass for texture):
   the blob centroid and the region its rotated rectangle.
 * large ``building`` roofs (warehouses, schools, barns; too big for the local background):
   bright (Lab L above ``large_min_lightness``), grey (chroma below ``large_max_chroma``),
-  smooth (``large_max_texture``) regions of ``large_min_m2``..``large_max_m2`` that fill
+  smooth (``large_max_texture``; grown to their bright grey edge) regions of
+  ``large_min_m2``..``large_max_m2`` that fill
   their minimum-area rectangle well (``large_min_fill``); the point is the centroid (or the
   most interior pixel of an L-shaped roof). Small blobs on a large roof are dropped.
+* buildings scoring below ``min_score`` are dropped (a small roof scores its contrast times
+  its fill, a large one its fill).
 
 Honest limits: it does not know what a building is. Its cues suit nadir daylight tiles; finer
 tiles lose their detail on the working grid and tiles much coarser than it hold houses of a few
@@ -51,17 +54,18 @@ class ClassicalBackend(PointingBackend):
     name = 'classical'
     supported_labels = frozenset({'building', 'water'})
 
-    def __init__(self, min_building_m2: float = 56.25, max_building_m2: float = 5625.0,
-                 background_m: float = 46.5, bright_contrast: float = 40.0,
-                 dark_contrast: float = 40.0, colour_contrast: float = 22.0,
-                 min_fill: float = 0.5, max_aspect: float = 4.0,
+    def __init__(self, min_building_m2: float = 38.0, max_building_m2: float = 7910.0,
+                 background_m: float = 46.5, bright_contrast: float = 56.9,
+                 dark_contrast: float = 50.3, colour_contrast: float = 26.1,
+                 min_fill: float = 0.418, max_aspect: float = 4.58,
                  min_water_m2: float = 675.0, water_darkness: float = 30.0,
-                 water_max_texture: float = 4.0, dark_max_texture: float = 10.0,
-                 dark_min_fill: float = 0.7, min_vegetation_ring: float = 0.1,
-                 large_min_m2: float = 1125.0, large_max_m2: float = 135000.0,
-                 large_min_lightness: float = 185.0, large_max_chroma: float = 14.0,
-                 large_max_texture: float = 6.0, large_min_fill: float = 0.6,
-                 smooth_m: float = 0.0, work_m_per_px: float = WORK_M_PER_PX, **kwargs):
+                 water_max_texture: float = 4.0, dark_max_texture: float = 11.7,
+                 dark_min_fill: float = 0.552, min_vegetation_ring: float = 0.157,
+                 large_min_m2: float = 1200.0, large_max_m2: float = 135000.0,
+                 large_min_lightness: float = 214.0, large_max_chroma: float = 16.3,
+                 large_max_texture: float = 5.24, large_min_fill: float = 0.516,
+                 smooth_m: float = 1.01, min_score: float = 0.078,
+                 work_m_per_px: float = WORK_M_PER_PX, **kwargs):
         super().__init__(**kwargs)
         self.work_m_per_px = float(work_m_per_px)
         pixel_m2 = self.work_m_per_px ** 2
@@ -86,6 +90,7 @@ class ClassicalBackend(PointingBackend):
         self.large_max_texture = float(large_max_texture)
         self.large_min_fill = float(large_min_fill)
         self.smooth_px = float(smooth_m) / self.work_m_per_px
+        self.min_score = float(min_score)
 
     def _point(self, image_rgb: np.ndarray, labels: list[str], unused: list[str],
                metres_per_px: float | None) -> list[PointedObject]:
@@ -113,8 +118,9 @@ class ClassicalBackend(PointingBackend):
         found = []
         if 'building' in labels:
             large, roofs = self._large_roofs(lab, water_mask)
-            found += large + [o for o in self._buildings(image_rgb, lab, water_mask)
-                              if not roofs[int(o.y), int(o.x)]]
+            small = [o for o in self._buildings(image_rgb, lab, water_mask)
+                     if not roofs[int(o.y), int(o.x)]]
+            found += [o for o in large + small if o.score >= self.min_score]
         if 'water' in labels:
             found += water
         return found
@@ -221,10 +227,15 @@ class ClassicalBackend(PointingBackend):
         texture = np.sqrt(np.maximum(cv2.blur(lightness * lightness, (5, 5)) - mean * mean, 0))
         chroma = np.hypot(lab[:, :, 1].astype(np.float32) - 128.0,
                           lab[:, :, 2].astype(np.float32) - 128.0)
-        mask = ((mean > self.large_min_lightness) & (chroma < self.large_max_chroma)
-                & (texture < self.large_max_texture) & (water_mask == 0)).astype(np.uint8)
+        roof_like = (lightness > self.large_min_lightness) & (chroma < self.large_max_chroma) \
+            & (water_mask == 0)
+        mask = ((mean > self.large_min_lightness) & roof_like
+                & (texture < self.large_max_texture)).astype(np.uint8)
         mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
         mask = cv2.morphologyEx(mask, cv2.MORPH_CLOSE, np.ones((5, 5), np.uint8))
+        # The texture window is rough along every edge: grow the smooth cores back to the
+        # roof's edge through bright grey pixels, so that fill and area are the roof's own.
+        mask = cv2.dilate(mask, np.ones((5, 5), np.uint8)) & roof_like.astype(np.uint8)
         count, labels, stats, centroids = cv2.connectedComponentsWithStats(mask, connectivity=4)
         roofs = np.zeros_like(mask)
         objects = []
