@@ -7,8 +7,8 @@ given to :meth:`point` (a tile without one is taken to be on the working grid al
 The work is linear in the pixels of the working grid: whole-image filters, then per connected
 component only its bounding box.
 
-What it does, on the working grid smoothed by a Gaussian of ``smooth_m`` (sensor noise and
-JPEG blocks otherwise pass for texture):
+What it does, on the working grid (for buildings smoothed by a Gaussian of ``smooth_m``:
+sensor noise and JPEG blocks otherwise pass for texture):
 
 * ``water``: smooth (low local standard deviation), dark, not-yellow regions of at least
   ``min_water_m2``, darker than the tile's typical ground by ``water_darkness``; one point
@@ -111,12 +111,12 @@ class ClassicalBackend(PointingBackend):
         return found
 
     def _detect(self, image_rgb, labels):
-        if self.smooth_px > 0.0:
-            image_rgb = cv2.GaussianBlur(image_rgb, (0, 0), self.smooth_px)
-        lab = cv2.cvtColor(image_rgb, cv2.COLOR_RGB2LAB)
-        water_mask, water = self._water(lab)
+        water_mask, water = self._water(cv2.cvtColor(image_rgb, cv2.COLOR_RGB2LAB))
         found = []
         if 'building' in labels:
+            if self.smooth_px > 0.0:
+                image_rgb = cv2.GaussianBlur(image_rgb, (0, 0), self.smooth_px)
+            lab = cv2.cvtColor(image_rgb, cv2.COLOR_RGB2LAB)
             large, roofs = self._large_roofs(lab, water_mask)
             small = [o for o in self._buildings(image_rgb, lab, water_mask)
                      if not roofs[int(o.y), int(o.x)]]
