@@ -35,9 +35,9 @@ tiles lose their detail on the working grid and tiles much coarser than it hold 
 pixels, which it mostly misses. It misses roofs with the colour of the ground and
 low-contrast ponds and large dark roofs, merges adjacent buildings, and can take vehicles,
 bright bare soil, concrete yards, silos or hay bales for buildings and deep shadows for water.
-Other labels are not supported (use a VLM backend). It is fast (~0.1 s per 512x512 tile on
-one core). Its defaults were tuned on the nano30 tiles 1-20 (see ``vlpa bench perception``,
-whose ``--cv`` gives held-out figures).
+Other labels are not supported (use a VLM backend). It is fast (~0.16 s per 512x512 tile on
+one core). Its defaults are the parameter set ``vlpa bench perception --cv 5`` picks on the
+nano30 tiles 1-20; its held-out figures are the cross-validation's.
 """
 import cv2
 import numpy as np
