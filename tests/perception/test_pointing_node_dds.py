@@ -487,3 +487,34 @@ def test_what_the_backend_could_not_use_is_in_the_answer(node_under_test, tile, 
         node.destroy_node()
         _stop(process)
         server.close()
+
+
+def test_image_roots_confine_what_the_node_reads(node_under_test, tile, tmp_path):
+    """A node started with image_roots reads a tile inside them, and refuses one outside and a
+    symlink inside that points out (realpath), with INVALID_INPUT, reading nothing. (A node of
+    its own; node_under_test's rclpy session serves the client.)"""
+    inside, outside = tmp_path / 'data', tmp_path / 'elsewhere'
+    inside.mkdir()
+    outside.mkdir()
+    image, _truth = tile
+    for folder in (inside, outside):
+        cv2.imwrite(str(folder / 'tile.png'), cv2.cvtColor(image, cv2.COLOR_RGB2BGR))
+    (inside / 'link.png').symlink_to(outside / 'tile.png')
+    namespace = f'/pt{uuid.uuid4().hex[:8]}'
+    log = tmp_path / 'node.log'
+    process = _start_node(namespace, log, 'backend:=classical', f'image_roots:=["{inside}"]')
+    node = rclpy.create_node('image_roots_test', namespace=namespace)
+    try:
+        client = node.create_client(PointObjects, 'point_objects')
+        assert client.wait_for_service(timeout_sec=20.0), log.read_text()
+        answers = {}
+        for name in ('tile.png', 'link.png', '../elsewhere/tile.png'):
+            answers[name] = _point((node, {'point': client}, process, log), ['buildings'],
+                                   path=inside / name)
+        assert answers['tile.png'].error.code == ErrorCode.SUCCESS, answers['tile.png'].error
+        for name in ('link.png', '../elsewhere/tile.png'):
+            assert answers[name].error.code == ErrorCode.INVALID_INPUT, name
+            assert 'outside the allowed image roots' in answers[name].error.message
+    finally:
+        node.destroy_node()
+        _stop(process)

@@ -27,6 +27,9 @@
     instruction_model: ""
     default_altitude_m: 100.0
     orbit_radius_m: 30.0
+    # Images are read only under these (read at start; `vlpa up --image-root DIR` sets them).
+    # Unset: [/], anywhere.
+    # image_roots: [/data/tiles]
 
 /**/tsp:
   ros__parameters:
@@ -46,6 +49,8 @@
     min_altitude_m: 10.0
     max_altitude_m: 120.0
     max_items: 700
+    fence_margin_m: 30.0
+    upload_fence: true
     link_timeout_s: 3.0
     item_timeout_s: 1.0
     command_timeout_s: 1.5

@@ -1,6 +1,7 @@
 """The `vlpa` command: run the graph, plan a mission, upload a file, benchmark.
 
     vlpa up [--params FILE] [--namespace NS] [--record DIR] [--output-root DIR ...]
+            [--image-root DIR ...]
     vlpa plan --image TILE [--bounds NW_LAT,NW_LON,SE_LAT,SE_LON] --instruction TEXT --out DIR
     vlpa demo [--out DIR]
     vlpa replay BAG [--topics TOPIC ...] [--namespace NS] [--rate R]
@@ -46,7 +47,7 @@ def cmd_up(args) -> int:
     stop = _stop_event()
     nodes = (recorder(args.record),) + NODES if args.record else NODES
     supervisor = Supervisor(namespace=args.namespace, params_file=args.params, nodes=nodes,
-                            extra_args=output_roots_args(args.output_root))
+                            extra_args=output_roots_args(args.output_root, args.image_root))
     with RosSession(args.namespace) as session:
         try:
             supervisor.start()
@@ -147,6 +148,8 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest='command', required=True)
     up = sub.add_parser('up', help='start and supervise the node graph')
     _add_graph_args(up)
+    up.add_argument('--image-root', metavar='DIR', action='append', default=[],
+                    help='the graph reads images only under DIR (repeatable; default: anywhere)')
     up.add_argument('--ready-timeout', type=float, default=120.0,
                     help='seconds to wait for every node to be discoverable')
     up.set_defaults(func=cmd_up)

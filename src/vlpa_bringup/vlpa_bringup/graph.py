@@ -44,11 +44,14 @@ NODES = (
 )
 
 
-def output_roots_args(roots: list[str]) -> tuple[str, ...]:
-    """Node arguments that confine mission folders to `roots` (none: the nodes' default)."""
-    if not roots:
-        return ()
-    return ('-p', f'output_roots:={json.dumps([os.path.abspath(r) for r in roots])}')
+def output_roots_args(roots: list[str], image_roots: list[str] = ()) -> tuple[str, ...]:
+    """Node arguments that confine mission folders to `roots` and the images read to
+    `image_roots` (none: the nodes' defaults)."""
+    args: tuple[str, ...] = ()
+    for name, folders in (('output_roots', roots), ('image_roots', image_roots)):
+        if folders:
+            args += ('-p', f'{name}:={json.dumps([os.path.abspath(r) for r in folders])}')
+    return args
 
 
 def recorder(bag_dir: str) -> NodeSpec:

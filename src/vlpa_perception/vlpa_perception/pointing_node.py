@@ -20,6 +20,7 @@ from vlpa_planning.errors import PlanningError
 from vlpa_planning.ros_common import LATCHED, PipelineSubscription, spin
 
 from vlpa_perception.errors import PerceptionCode, PerceptionError
+from vlpa_perception.image_roots import EVERYWHERE, confine_image_path
 from vlpa_perception.instruction import parse_instruction
 from vlpa_perception.llm_instruction import make_instruction_parser
 from vlpa_perception.pointing import make_backend
@@ -49,6 +50,7 @@ _PARAMS = (
     ('default_altitude_m', 100.0, 'Cruise altitude above home when the instruction gives none, m'),
     ('orbit_radius_m', 30.0, 'Orbit radius for "fly around" when the instruction gives none, m'),
     ('obstacle_radius_px', 28.0, 'Obstacle disc radius where no region can be grown, pixels'),
+    ('image_roots', EVERYWHERE, 'Folders image_path may name (real paths); default /: any'),
 )
 
 
@@ -124,10 +126,11 @@ class _Loading:
 
 _EDGE_PX = 1e-3
 
-# Used once, when the backend and parser load: read-only, since changing them would not reload.
+# Used once, when the backend and parser load: read-only, since changing them would not reload;
+# image_roots too, so that no DDS peer can widen what the node reads.
 _READ_AT_START = {'backend', 'model', 'device', 'dtype', 'load_in_4bit', 'allow_download',
                   'trust_remote_code', 'remote_url', 'remote_reply_format', 'detector_threshold',
-                  'instruction_parser', 'instruction_model'}
+                  'instruction_parser', 'instruction_model', 'image_roots'}
 
 
 class PointingNode(Node):
@@ -180,7 +183,8 @@ class PointingNode(Node):
         if request.image.width or request.image.height or request.image.data:
             image, info = image_from_msg(request.image), None
         elif request.image_path:
-            image, info = read_image(request.image_path)
+            image, info = read_image(confine_image_path(
+                request.image_path, self.get_parameter('image_roots').value))
         else:
             raise PerceptionError(PerceptionCode.BAD_IMAGE, 'neither an image nor a path given')
         if given is not None:
