@@ -553,8 +553,9 @@ def test_clear_then_start_is_not_ready(px4):
 
 
 def wait_link(bridge: Bridge, up: bool, timeout: float) -> MissionStatus:
-    return bridge.wait_for(lambda: next((s for s in reversed(bridge.statuses)
-                                         if s.link_up == up), None),
+    """The latest status, once it says link_up `up` (an older one saying so does not count)."""
+    return bridge.wait_for(lambda: bridge.statuses[-1] if bridge.statuses
+                           and bridge.statuses[-1].link_up == up else None,
                            f'a status with link_up {up}', timeout=timeout)
 
 
@@ -577,12 +578,17 @@ def test_vehicle_killed_is_link_lost_within_the_timeout_and_recovers(px4):
     assert back.error.code == ErrorCode.SUCCESS, 'LINK_LOST must go with the link'
 
     px4.vehicle.kill()
-    wait_link(px4, False, LINK_TIMEOUT_S + 2.0)
-    upload = px4.call('upload', UploadMission.Request(route=make_route('tour')))
-    assert upload.error.code == ErrorCode.LINK_LOST
-    assert px4.status('tour', MissionStatus.STATE_FAILED).error.code == ErrorCode.LINK_LOST
-    assert px4.call('clear', ClearMission.Request()).error.code == ErrorCode.LINK_LOST
-    assert px4.call('start', StartMission.Request()).error.code == ErrorCode.NOT_READY
+    try:
+        wait_link(px4, False, LINK_TIMEOUT_S + 2.0)
+        upload = px4.call('upload', UploadMission.Request(route=make_route('tour')))
+        assert upload.error.code == ErrorCode.LINK_LOST
+        assert px4.status('tour', MissionStatus.STATE_FAILED).error.code == ErrorCode.LINK_LOST
+        assert px4.call('clear', ClearMission.Request()).error.code == ErrorCode.LINK_LOST
+        assert px4.call('start', StartMission.Request()).error.code == ErrorCode.NOT_READY
+    finally:
+        # the module's other tests need a vehicle, whatever order they run in
+        px4.vehicle = Vehicle(px4.vehicle.port)
+        wait_link(px4, True, TIMEOUT_S)
 
 
 def test_ardupilot_auto_upload_and_home_at_seq_zero(ros, tmp_path):
