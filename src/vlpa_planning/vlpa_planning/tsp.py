@@ -13,8 +13,10 @@ re-optimised around their touched nodes only and undone over the positions they 
 they made the route longer. Kicks cut the route at three places within LOCAL_KICK_WINDOW route
 positions or (LONG_KICK_SHARE of them) at three long edges anywhere, which reorders whole
 clusters without breaking them. Counted (at most a number of kicks, and stopping after a run of
-kicks that found nothing shorter) so the result is reproducible; the time budget is a cap that
-is reported when it cuts the search); `fast_tsp` (the fast-tsp package, pinned fast-tsp==0.2.2,
+kicks that found nothing shorter) so the result is reproducible: KICKS_PER_SECOND kicks per
+second of budget, and a larger budget runs the same kicks and more, so it never gives a longer
+route; the wall clock caps the search at CAP_FACTOR times the budget and the result says so when
+it does); `fast_tsp` (the fast-tsp package, pinned fast-tsp==0.2.2,
 an Or-opt/LK solver; time-bounded and seeded randomly, so it is not reproducible).
 """
 
@@ -31,9 +33,10 @@ EXACT_MAX_TARGETS = 12
 CANDIDATES = 8
 LK_DEPTH = 30
 LK_BREADTH = 3
-KICKS_PER_TARGET = 1.5
-MIN_KICKS = 1500
-KICKS_PER_CALL = 64
+KICKS_PER_SECOND = 2500
+MIN_KICKS = 200
+KICKS_PER_CALL = 16
+CAP_FACTOR = 3.0
 MIN_STALL_KICKS = 50
 LOCAL_KICK_WINDOW = 50
 LONG_KICK_SHARE = 0.1
@@ -68,11 +71,11 @@ def solve(dist, closed: bool, method: str = 'auto', time_budget_s: float = 0.3,
     """Order the N targets of a (N+1)x(N+1) symmetric distance matrix (index 0 = home).
 
     method: 'auto' (exact up to EXACT_MAX_TARGETS, else 'ils'), 'exact', 'ils', 'fast_tsp'.
-    kicks: most ILS perturbations (default KICKS_PER_TARGET * N, at least MIN_KICKS); stall_kicks:
-    the ILS stops early after this many perturbations in a row found nothing shorter
-    (default N^2 / 10, at least MIN_STALL_KICKS: small cases settle at once, large ones
-    improve rarely but steadily). Both are counts, so the result does not depend on machine
-    speed unless the time budget cuts in (then `capped`).
+    kicks: most ILS perturbations (default KICKS_PER_SECOND * time_budget_s, at least
+    MIN_KICKS); stall_kicks: the ILS stops early after this many perturbations in a row found
+    nothing shorter (default N^2 / 10, at least MIN_STALL_KICKS: small cases settle at once,
+    large ones improve rarely but steadily). Both are counts, so the result does not depend on
+    machine speed unless the wall clock cuts in at CAP_FACTOR * time_budget_s (then `capped`).
     """
     dist = _check_matrix(dist)
     n = dist.shape[0] - 1
@@ -89,7 +92,7 @@ def solve(dist, closed: bool, method: str = 'auto', time_budget_s: float = 0.3,
         return TspResult(order, route_cost(dist, order, closed), 'exact', True, False)
     if method == 'ils':
         if kicks is None:
-            kicks = max(MIN_KICKS, int(KICKS_PER_TARGET * n))
+            kicks = max(MIN_KICKS, int(KICKS_PER_SECOND * time_budget_s))
         if stall_kicks is None:
             stall_kicks = max(MIN_STALL_KICKS, n * n // 10)
         order, capped = _ils(dist, closed, time_budget_s, kicks, stall_kicks)
@@ -667,7 +670,7 @@ def _candidates(d: np.ndarray) -> np.ndarray:
 
 def _ils(dist: np.ndarray, closed: bool, time_budget_s: float, n_kicks: int,
          stall_limit: int) -> tuple[tuple[int, ...], bool]:
-    deadline = time.perf_counter() + time_budget_s
+    deadline = time.perf_counter() + CAP_FACTOR * time_budget_s
     d = _extended(dist, closed)
     nbr = _candidates(d)
     # an edge is long when longer than the way from its first node to its candidate number
