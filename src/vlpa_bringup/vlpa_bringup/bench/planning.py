@@ -5,7 +5,8 @@ a target is left out, as the paper's code does), home at (10 %, 10 %), 5 px cell
 WGS-84 lengths open and closed, the papers' scoring, planning time, and the paper's figure;
 checks every leg is collision-free and every target visited; writes DIR/<tile>.waypoints (open,
 as the paper flew) and DIR/<tile>_closed.waypoints (with RTL). `--scale` adds the TSP / A*
-scale study on synthetic maps.
+scale study on synthetic maps; `--tsplib DIR` runs only the TSP against TSPLIB's proven optima
+and the TSP libraries that are installed (fast-tsp, OR-Tools, elkai), in the same run.
 """
 
 import argparse
@@ -349,6 +350,112 @@ def run_scale(budget_ms: float):
               f'{statistics.median(cross) * 1e3:>12.2f} {statistics.median(py_legs) * 1e3:>13.2f}')
 
 
+# ---- TSPLIB: the TSP solver against proven optima and the libraries, same run ----
+
+def _lib_fast_tsp(d, budget_s):
+    return list(tsp.solve(d, True, 'fast_tsp', time_budget_s=budget_s).order)
+
+
+def _lib_ortools(d, budget_s):
+    from ortools.constraint_solver import pywrapcp, routing_enums_pb2
+
+    n = len(d)
+    rows = d.astype(int).tolist()
+    manager = pywrapcp.RoutingIndexManager(n, 1, 0)
+    routing = pywrapcp.RoutingModel(manager)
+    transit = routing.RegisterTransitCallback(
+        lambda i, j: rows[manager.IndexToNode(i)][manager.IndexToNode(j)])
+    routing.SetArcCostEvaluatorOfAllVehicles(transit)
+    params = pywrapcp.DefaultRoutingSearchParameters()
+    params.first_solution_strategy = routing_enums_pb2.FirstSolutionStrategy.PATH_CHEAPEST_ARC
+    params.local_search_metaheuristic = (
+        routing_enums_pb2.LocalSearchMetaheuristic.GUIDED_LOCAL_SEARCH)
+    params.time_limit.FromMilliseconds(max(1, int(budget_s * 1000)))
+    solution = routing.SolveWithParameters(params)
+    if solution is None:
+        return None
+    index, tour = routing.Start(0), []
+    while not routing.IsEnd(index):
+        tour.append(manager.IndexToNode(index))
+        index = solution.Value(routing.NextVar(index))
+    return [k - 1 for k in tour[1:]]
+
+
+def _lib_elkai(d, budget_s):
+    import elkai
+
+    tour = elkai.DistanceMatrix(d.astype(int).tolist()).solve_tsp(runs=1)[:-1]
+    k = tour.index(0)
+    return [v - 1 for v in tour[k + 1:] + tour[:k]]
+
+
+# module name, solver, uses the budget (else run once, unbounded)
+TSPLIB_LIBRARIES = (('fast_tsp', _lib_fast_tsp, True), ('ortools', _lib_ortools, True),
+                    ('elkai', _lib_elkai, False))
+
+
+def run_tsplib(root: Path, budgets, libraries):
+    """Closed tours of the TSPLIB instances in root (*.tsp with optima.txt): per instance N,
+    optimum, our gap and time at each budget (and whether a second run gave the same tour and
+    whether the wall-clock cap cut in), then each importable library's gap and time in the same
+    run ("none": no tour within the budget, counted as an infinite gap); medians and worst at
+    the end."""
+    import importlib.util
+
+    from vlpa_planning import tsplib
+
+    optima = tsplib.read_optima(root / 'optima.txt')
+    names = sorted((p.stem for p in root.glob('*.tsp') if p.stem in optima),
+                   key=lambda name: (len(tsplib.read(root / f'{name}.tsp').coords), name))
+    libs = [lib for lib in TSPLIB_LIBRARIES if lib[0] in libraries]
+    missing = [name for name, _, _ in libs if importlib.util.find_spec(name) is None]
+    if missing:
+        print(f'not installed, left out: {", ".join(missing)}')
+    libs = [lib for lib in libs if lib[0] not in missing]
+    columns = []
+    for b in budgets:
+        columns.append((f'ours@{b:g}s', 'ils', b))
+        columns += [(f'{name}@{b:g}s', fn, b) for name, fn, timed in libs if timed]
+    columns += [(name, fn, None) for name, fn, timed in libs if not timed]
+    print(f'TSPLIB closed tours, gap % over the proven optimum and wall time ms; ours: '
+          f'tsp.solve(method="ils"), "same" = a second run gave the same tour, "cap" = the '
+          f'wall clock ({tsp.CAP_FACTOR:g} x budget) cut in; load {os.getloadavg()[0]:.1f}')
+    print(f'{"name":>8} {"N":>5} {"optimum":>8} ' + ' '.join(f'{c[0]:>18}' for c in columns))
+    gaps = {c[0]: [] for c in columns}
+    for name in names:
+        d = tsplib.read(root / f'{name}.tsp').distances()
+        cells = []
+        for label, fn, budget in columns:
+            t0 = time.perf_counter()
+            if fn == 'ils':
+                result = tsp.solve(d, True, 'ils', time_budget_s=budget)
+                elapsed = time.perf_counter() - t0
+                again = tsp.solve(d, True, 'ils', time_budget_s=budget)
+                order = result.order
+                note = (' same' if again.order == order else ' DIFF') + (
+                    ' cap' if result.capped or again.capped else '')
+            else:
+                order = fn(d, budget if budget is not None else 0.0)
+                elapsed = time.perf_counter() - t0
+                note = ''
+            if order is None:
+                gaps[label].append(math.inf)
+                cells.append(f'{"none":>6} {elapsed * 1e3:6.0f}{note:<5}')
+                continue
+            if sorted(order) != list(range(len(d) - 1)):
+                raise RuntimeError(f'{label} returned no tour of {name}')
+            gap = 100 * (tsp.route_cost(d, order, True) / optima[name] - 1)
+            gaps[label].append(gap)
+            cells.append(f'{gap:6.2f} {elapsed * 1e3:6.0f}{note:<5}')
+        print(f'{name:>8} {len(d):>5} {optima[name]:>8.0f} ' + ' '.join(f'{c:>18}'
+                                                                        for c in cells),
+              flush=True)
+    print(f'{"median":>23} ' + ' '.join(f'{statistics.median(gaps[c[0]]):>11.3f}{"":7}'
+                                        for c in columns))
+    print(f'{"worst":>23} ' + ' '.join(f'{max(gaps[c[0]]):>11.3f}{"":7}' for c in columns))
+    return gaps
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(prog='vlpa bench planning',
                                      description=__doc__.split('\n')[0])
@@ -363,6 +470,14 @@ def main(argv=None):
     parser.add_argument('--scale', action='store_true', help='also run the scale study')
     parser.add_argument('--scale-only', action='store_true',
                         help='run only the scale study (no tile benchmark)')
+    parser.add_argument('--tsplib', type=Path, metavar='DIR',
+                        help='run only the TSPLIB study on DIR/*.tsp and DIR/optima.txt '
+                             '(e.g. ../shared/benchmark/tsplib)')
+    parser.add_argument('--tsplib-budgets', default='0.3,1',
+                        help='TSP budgets (s) for the TSPLIB study, comma-separated')
+    parser.add_argument('--tsplib-libraries', default='fast_tsp,ortools',
+                        help='libraries measured beside ours where installed: fast_tsp, '
+                             'ortools, elkai (LKH-3, one unbounded run: 8-75 s an instance here)')
     args = parser.parse_args(argv)
     print(f'machine: {platform.platform()}, {platform.processor() or platform.machine()}, '
           f'{os.cpu_count()} cpus, python {platform.python_version()}')
@@ -370,7 +485,10 @@ def main(argv=None):
     planner.warm_up()
     print(f'warm-up (planner.warm_up: load or compile the numba kernels): '
           f'{(time.perf_counter() - t0) * 1e3:.0f} ms')
-    if args.scale_only:
+    if args.tsplib:
+        run_tsplib(args.tsplib, [float(b) for b in args.tsplib_budgets.split(',')],
+                   args.tsplib_libraries.split(','))
+    elif args.scale_only:
         pass
     elif not (args.data / 'georef.csv').is_file():
         print(f'nano30 data not found at {args.data}: skipping the tile benchmark')
