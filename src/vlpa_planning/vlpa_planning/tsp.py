@@ -16,8 +16,8 @@ clusters without breaking them. Counted (at most a number of kicks, and stopping
 kicks that found nothing shorter) so the result is reproducible: KICKS_PER_SECOND kicks per
 second of budget, and a larger budget runs the same kicks and more, so it never gives a longer
 route; the wall clock caps the search at CAP_FACTOR times the budget and the result says so when
-it does); `fast_tsp` (the fast-tsp package, pinned fast-tsp==0.2.2,
-an Or-opt/LK solver; time-bounded and seeded randomly, so it is not reproducible).
+it does); `fast_tsp` (the fast-tsp package, pinned fast-tsp==0.2.2, an Or-opt/LK solver;
+time-bounded and seeded randomly, so it is not reproducible).
 """
 
 import math
@@ -33,10 +33,10 @@ EXACT_MAX_TARGETS = 12
 CANDIDATES = 8
 LK_DEPTH = 30
 LK_BREADTH = 3
-KICKS_PER_SECOND = 2500
+KICKS_PER_SECOND = 2000
 MIN_KICKS = 200
 KICKS_PER_CALL = 16
-CAP_FACTOR = 3.0
+CAP_FACTOR = 4.0
 MIN_STALL_KICKS = 50
 LOCAL_KICK_WINDOW = 50
 LONG_KICK_SHARE = 0.1
@@ -47,8 +47,9 @@ LONG_EDGE_TRIES = 150
 @dataclass(frozen=True)
 class TspResult:
     """order: target indices 0..N-1 (home excluded) in visiting order; cost includes the return
-    leg when closed; optimal: proven optimal (exact solver); capped: the time budget cut the
-    search short (then the result may depend on machine speed)."""
+    leg when closed; optimal: proven optimal (exact solver); capped: the wall clock
+    (CAP_FACTOR x the budget) cut the search short (then the result may depend on machine
+    speed)."""
 
     order: tuple[int, ...]
     cost: float
