@@ -259,7 +259,8 @@ def order_targets(home_px, targets_px, grid: ObstacleGrid, closed: bool,
             _correct_legs(search, stops, dist, exact, _route_nodes(result.order, closed),
                           smooth)
     if capped:
-        warnings.append(f'TSP search stopped by the {time_budget_s} s budget; the order may '
+        warnings.append(f'TSP search cut by its wall-clock cap ({tsp.CAP_FACTOR:g} x the '
+                        f'{time_budget_s} s budget) before its counted work ended; the order may '
                         'vary with machine load')
     nodes = _route_nodes(result.order, closed)
     legs = tuple(float(dist[a, b]) for a, b in zip(nodes, nodes[1:]))
