@@ -1,12 +1,17 @@
 """The TSP against TSPLIB conventions: nint distances, known optima, determinism, budgets."""
 
+import os
+from pathlib import Path
+
 import numpy as np
 import pytest
 
 from vlpa_planning import tsp, tsplib
-from conftest import REPO
 
-TSPLIB_DIR = REPO.parent / 'shared' / 'benchmark' / 'tsplib'
+# beside nano30 (tests/conftest.py: NANO30); a module import of conftest is ambiguous here
+TSPLIB_DIR = Path(os.environ.get(
+    'VLPA_TSPLIB_DIR', Path(__file__).resolve().parents[2].parent / 'shared' / 'benchmark'
+    / 'tsplib'))
 
 
 def _write_tsp(path, coords, name='tiny'):
