@@ -518,3 +518,27 @@ def test_image_roots_confine_what_the_node_reads(node_under_test, tile, tmp_path
     finally:
         node.destroy_node()
         _stop(process)
+
+
+def test_areas_without_imagery_are_no_fly_obstacles(node_under_test, tile, tmp_path):
+    """A GeoTIFF whose right quarter is transparent (alpha 0): the scene carries that area as a
+    'no imagery' obstacle with its outline (the planners' grids block every obstacle region),
+    and a warning says so; no target is pointed at inside it."""
+    image, _truth = tile
+    rgba = np.dstack([image, np.full(image.shape[:2], 255, np.uint8)])
+    edge = SIZE * 3 // 4
+    rgba[:, edge:, 3] = 0
+    path = tmp_path / 'partial.tif'
+    write_geotiff(path, rgba, UTM16N, photometric='RGB', alpha='YES')
+    request = MissionRequest(mission_id=f'm{uuid.uuid4().hex[:6]}',
+                             instruction=PAPER_INSTRUCTION, image_path=str(path))
+    scene = _scene_for(node_under_test, request)
+    assert scene.error.code == ErrorCode.SUCCESS, scene.error.message
+    (unknown,) = [o for o in scene.obstacles if o.label == 'no imagery']
+    xs = [p.x for p in unknown.region.points]
+    ys = [p.y for p in unknown.region.points]
+    assert (min(xs), max(xs)) == (pytest.approx(edge, abs=1.0), SIZE - 1)
+    assert (min(ys), max(ys)) == (0.0, SIZE - 1)
+    assert unknown.x > edge
+    assert any('kept out of the route as "no imagery"' in w for w in scene.warnings)
+    assert all(t.x < edge for t in scene.targets)

@@ -10,7 +10,7 @@ from pyproj import CRS
 from raster_helpers import (DEGREES_PER_PX, NW, UTM16N, WGS84, geotiff_transform, pyproj_latlon,
                             write_geotiff)
 from vlpa_perception.errors import PerceptionCode, PerceptionError
-from vlpa_perception.raster import read_image, read_info, resolve_georef
+from vlpa_perception.raster import no_data_areas, read_image, read_info, resolve_georef
 from vlpa_planning.geo import GeoReference
 
 RGB = np.random.default_rng(3).integers(1, 256, size=(40, 60, 3), dtype=np.uint8)
@@ -42,17 +42,38 @@ def test_bands_nodata_and_sample_types(tmp_path):
     write_geotiff(tmp_path / 'grey.tif', grey, nodata=0)
     image, info = read_image(tmp_path / 'grey.tif')
     assert np.array_equal(image, np.repeat(grey[:, :, None], 3, axis=2))
-    assert info.notes == ('25 % of grey.tif has no data (nodata or transparent): read as black, '
-                          'which a backend may take for water or shadow',)
+    assert info.notes == ('25 % of grey.tif has no data (nodata or transparent): kept out of '
+                          'the route as "no imagery" areas, read as black by the backend',)
+    (band,) = info.no_data   # rows 0-9, all 60 columns
+    xs, ys = band.outline[:, 0], band.outline[:, 1]
+    assert (xs.min(), xs.max(), ys.min()) == (0.0, 59.0, 0.0) and 8.5 <= ys.max() <= 10.0
+    assert 0.0 <= band.inside[1] <= 9.0 and 0.0 <= band.inside[0] <= 59.0
     rgba = np.dstack([RGB, np.full(RGB.shape[:2], 255, np.uint8)])
     rgba[:4, :, 3] = 0
     write_geotiff(tmp_path / 'rgba.tif', rgba, photometric='RGB', alpha='YES')
     image, info = read_image(tmp_path / 'rgba.tif')
     assert np.array_equal(image[4:], RGB[4:]) and not image[:4].any()
     assert info.notes[0].startswith('10 % of rgba.tif has no data')
+    assert len(info.no_data) == 1
     write_geotiff(tmp_path / 'deep.tif', RGB.astype(np.uint16) * 200)
     assert 'uint16 samples' in _refused(PerceptionCode.BAD_IMAGE, read_image,
                                         tmp_path / 'deep.tif')
+
+
+def test_no_data_areas_are_each_outlined_and_specks_left_out():
+    valid = np.ones((80, 100), bool)
+    valid[20:40, 10:30] = False          # a square hole
+    valid[:, 90:] = False                # a strip on the right edge
+    valid[70, 50] = False                # one noisy pixel
+    areas = sorted(no_data_areas(valid), key=lambda a: a.inside[0])
+    assert len(areas) == 2
+    hole, strip = areas
+    assert cv2.contourArea(hole.outline.astype(np.float32)) == pytest.approx(19 * 19, rel=0.1)
+    assert hole.inside == pytest.approx((19.5, 29.5), abs=1.0)
+    assert strip.outline[:, 0].max() == 99.0 and strip.outline[:, 1].max() == 79.0
+    for area in areas:   # the point inside is inside
+        x, y = area.inside
+        assert not valid[int(round(y)), int(round(x))]
 
 
 def test_bad_tiffs_are_bad_image(tmp_path):

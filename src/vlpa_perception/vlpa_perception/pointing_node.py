@@ -125,6 +125,7 @@ class _Loading:
 
 
 _EDGE_PX = 1e-3
+NO_IMAGERY = 'no imagery'   # the obstacle label of an image's areas without data
 
 # Used once, when the backend and parser load: read-only, since changing them would not reload;
 # image_roots too, so that no DDS peer can widen what the node reads.
@@ -177,8 +178,8 @@ class PointingNode(Node):
 
     def _image(self, request):
         """The RGB tile, its geo-reference (None when neither the request nor the file gives
-        one) and notes on the file. The file's own geo-reference wins; a request's georef that
-        contradicts it is INVALID_INPUT."""
+        one), notes on the file and its areas without data (raster.NoData). The file's own
+        geo-reference wins; a request's georef that contradicts it is INVALID_INPUT."""
         given = georef_from_msg(request.georef) if request.georef.width_px else None
         if request.image.width or request.image.height or request.image.data:
             image, info = image_from_msg(request.image), None
@@ -190,8 +191,8 @@ class PointingNode(Node):
         if given is not None:
             self._check_size(image, given)
         if info is None:
-            return image, given, []
-        return image, resolve_georef(given, info), list(info.notes)
+            return image, given, [], ()
+        return image, resolve_georef(given, info), list(info.notes), info.no_data
 
     @staticmethod
     def _check_size(image, georef) -> None:
@@ -226,7 +227,7 @@ class PointingNode(Node):
 
     def _on_point(self, request, response):
         try:
-            image, georef, notes = self._image(request)
+            image, georef, notes, _no_data = self._image(request)
             response.objects = self._objects(image, list(request.labels), georef, notes)
             response.warnings = notes
             response.error = error()
@@ -264,7 +265,7 @@ class PointingNode(Node):
         if spec.ignored:
             scene.warnings.append(f'words not understood: {", ".join(spec.ignored)}')
         scene.options = request.options if request.override_options else _options_msg(spec)
-        image, georef, notes = self._image(request)
+        image, georef, notes, no_data = self._image(request)
         if georef is None:
             raise PerceptionError(
                 PerceptionCode.INVALID_INPUT,
@@ -277,7 +278,9 @@ class PointingNode(Node):
                                 obstacle_labels=set(spec.obstacles))
         scene.warnings.extend(notes)
         scene.targets = [o for o in objects if o.label in spec.targets]
-        scene.obstacles = [o for o in objects if o.label in spec.obstacles]
+        scene.obstacles = [o for o in objects if o.label in spec.obstacles] + [
+            pointed_object(NO_IMAGERY, *area.inside, georef, 1.0, area.outline.tolist())
+            for area in no_data]   # unknown ground is no-fly, not free space
         if not scene.targets:
             raise PerceptionError(PerceptionCode.NO_TARGETS_FOUND,
                                   f'no {", ".join(spec.targets)} found in the image')

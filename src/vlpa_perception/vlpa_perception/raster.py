@@ -13,6 +13,7 @@ import xml.etree.ElementTree as ElementTree
 from dataclasses import dataclass, replace
 from pathlib import Path
 
+import cv2
 import numpy as np
 import rasterio
 from PIL import Image
@@ -35,7 +36,9 @@ _TIFF_MAGIC = (b'II*\x00', b'MM\x00*', b'II+\x00', b'MM\x00+')
 @dataclass(frozen=True)
 class RasterInfo:
     """What an image file's header and sidecars say. `georef` is None when it has none;
-    `source` says where it came from; `notes` are worth telling the user (assumed CRS, nodata)."""
+    `source` says where it came from; `notes` are worth telling the user (assumed CRS, nodata).
+    `no_data`: the areas without data (nodata value or alpha 0) as NoData outlines, once the
+    pixels are read."""
 
     path: str
     width_px: int
@@ -43,6 +46,41 @@ class RasterInfo:
     georef: AffineGeoReference | None
     source: str = ''
     notes: tuple[str, ...] = ()
+    no_data: tuple['NoData', ...] = ()
+
+
+@dataclass(frozen=True, eq=False)
+class NoData:
+    """One connected area without imagery: its outline (N x 2 pixel x, y) and a pixel inside it,
+    the farthest from its edge."""
+
+    outline: np.ndarray
+    inside: tuple[float, float]
+
+
+def no_data_areas(valid: np.ndarray, min_area_px: int = 16) -> tuple[NoData, ...]:
+    """The areas where `valid` is False, each as a NoData; specks under `min_area_px` pixels
+    (compression noise at a mask's edge) are left out. Work per area stays in its bounding
+    box."""
+    missing = (~valid).astype(np.uint8)
+    count, labels, stats, _ = cv2.connectedComponentsWithStats(missing, connectivity=8)
+    areas = []
+    for index in range(1, count):
+        x, y, w, h, area = stats[index]
+        if area < min_area_px:
+            continue
+        # a one-pixel frame, so an area touching the image's edge gets a closed outline
+        box = np.pad((labels[y:y + h, x:x + w] == index).astype(np.uint8), 1)
+        contours, _ = cv2.findContours(box, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+        contour = cv2.approxPolyDP(max(contours, key=cv2.contourArea), 1.0, True)
+        outline = contour.reshape(-1, 2).astype(np.float64) + (x - 1, y - 1)
+        outline[:, 0] = np.clip(outline[:, 0], 0.0, valid.shape[1] - 1.0)
+        outline[:, 1] = np.clip(outline[:, 1], 0.0, valid.shape[0] - 1.0)
+        depth = cv2.distanceTransform(box, cv2.DIST_L2, 3)
+        row, col = np.unravel_index(int(np.argmax(depth)), depth.shape)
+        if len(outline) >= 3:
+            areas.append(NoData(outline, (float(x + col - 1), float(y + row - 1))))
+    return tuple(areas)
 
 
 def read_info(path: str | Path) -> RasterInfo:
@@ -81,14 +119,15 @@ def read_image(path: str | Path, max_side_px: int = MAX_SIDE_PX
                 f'{path}: the header says {info.width_px}x{info.height_px} px, larger than '
                 f'{max_side_px} px a side (refused before reading)')
         try:
-            image, masked = _tiff_rgb(path, dataset)
+            image, valid = _tiff_rgb(path, dataset)
         except RasterioError as exc:
             raise PerceptionError(PerceptionCode.BAD_IMAGE,
                                   f'{path}: unreadable pixels ({exc})') from exc
+    masked = 1.0 - float(np.count_nonzero(valid)) / valid.size
     if masked:
-        info = replace(info, notes=info.notes + (
-            f'{100.0 * masked:.3g} % of {path.name} has no data (nodata or transparent): read '
-            'as black, which a backend may take for water or shadow',))
+        info = replace(info, no_data=no_data_areas(valid), notes=info.notes + (
+            f'{100.0 * masked:.3g} % of {path.name} has no data (nodata or transparent): kept '
+            'out of the route as "no imagery" areas, read as black by the backend',))
     return image, info
 
 
@@ -145,8 +184,8 @@ def _tiff_info(path: Path, dataset) -> RasterInfo:
     return _georeferenced(path, width, height, dataset.transform.to_gdal(), crs, 'GeoTIFF tags')
 
 
-def _tiff_rgb(path: Path, dataset) -> tuple[np.ndarray, float]:
-    """RGB uint8 bands (one or two bands: grey) and the fraction of pixels without data."""
+def _tiff_rgb(path: Path, dataset) -> tuple[np.ndarray, np.ndarray]:
+    """RGB uint8 bands (one or two bands: grey) and the mask of the pixels with data."""
     if set(dataset.dtypes) != {'uint8'}:
         raise PerceptionError(
             PerceptionCode.BAD_IMAGE,
@@ -165,9 +204,8 @@ def _tiff_rgb(path: Path, dataset) -> tuple[np.ndarray, float]:
         bands = [1, 1, 1]
     image = np.ascontiguousarray(np.moveaxis(dataset.read(bands), 0, -1))
     valid = dataset.dataset_mask() > 0
-    masked = 1.0 - float(np.count_nonzero(valid)) / valid.size
     image[~valid] = 0
-    return image, masked
+    return image, valid
 
 
 def _world_file_info(path: Path, width: int, height: int) -> RasterInfo:
