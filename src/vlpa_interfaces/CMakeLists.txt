@@ -20,6 +20,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/MissionProgress.msg"
   "msg/ActiveMissions.msg"
   "msg/HomePosition.msg"
+  "msg/VehicleState.msg"
   "srv/PointObjects.srv"
   "srv/ParseInstruction.srv"
   "srv/OrderWaypoints.srv"

@@ -23,7 +23,7 @@ from rcl_interfaces.srv import GetParameters, ListParameters, SetParameters
 from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import NavSatFix
 from vlpa_interfaces.msg import (ErrorCode, HomePosition, MissionOptions,  # noqa: E402
-                                 MissionProgress, MissionStatus, Route)
+                                 MissionProgress, MissionStatus, Route, VehicleState)
 from vlpa_interfaces.srv import ClearMission, StartMission, UploadMission
 
 os.environ['MAVLINK20'] = '1'
@@ -104,6 +104,7 @@ class Bridge:
         self.statuses: list[MissionStatus] = []
         self.progress: list[MissionProgress] = []
         self.fixes: list[NavSatFix] = []
+        self.states: list[VehicleState] = []
         self.node.create_subscription(MissionStatus, 'mission/status', self.statuses.append,
                                       LATCHED)
         # deep enough for every message of a mission stepped through without spinning
@@ -111,6 +112,7 @@ class Bridge:
                                       200)
         self.node.create_subscription(NavSatFix, 'vehicle/fix', self.fixes.append,
                                       qos_profile_sensor_data)
+        self.node.create_subscription(VehicleState, 'vehicle/state', self.states.append, LATCHED)
         self.route_pub = self.node.create_publisher(Route, 'route/refined', LATCHED)
         self.clients = {name: self.node.create_client(kind, f'mission/{name}')
                         for name, kind in (('upload', UploadMission), ('clear', ClearMission),
@@ -324,6 +326,11 @@ def test_start_reports_each_step_and_a_parameter_skips_mission_start(px4):
     assert 'mission start' in unanswered.error.message
     assert px4.vehicle.wait_for('arm')['armed'] is True
     assert px4.vehicle.wait_for('mode')['mode'] == 'MISSION'
+    # the vehicle's HEARTBEAT says so too, on vehicle/state (MAVSDK's autopilot is generic:
+    # its custom mode is read as PX4's, the link's firmware)
+    state = px4.wait_for(lambda: next((s for s in reversed(px4.states) if s.armed), None),
+                         'an armed vehicle/state')
+    assert state.link_up and state.mode == 'MISSION'
     assert not [s for s in px4.statuses if s.state == MissionStatus.STATE_ACTIVE]
 
     px4.set_parameter('mission_start_command', False)   # PX4 flies on AUTO.MISSION alone
@@ -372,13 +379,49 @@ def reached_rows(progress: list[MissionProgress]) -> list[int]:
     return rows
 
 
-def test_progress_shows_every_reached_row_in_order(px4):
-    count = px4.status('tour', MissionStatus.STATE_UPLOADED).item_count
+def mission_lines_m(waypoints_file: str) -> list[float]:
+    """The ground length of each row's line, from the mission's .waypoints read by pymavlink's
+    mavwp: from home to each row's position in turn, RTL back to home (PX4 orbits are
+    waypoints already)."""
+    loader = mavwp.MAVWPLoader()
+    loader.load(waypoints_file)
+    rows = [loader.wp(i) for i in range(loader.count())]
+    home = here = (rows[0].x, rows[0].y)
+    lines = []
+    for row in rows[1:]:
+        there = home if row.command == MAV_CMD_NAV_RETURN_TO_LAUNCH else (row.x, row.y)
+        lines.append(Geodesic.WGS84.Inverse(*here, *there)['s12'])
+        here = there
+    return lines
+
+
+def test_progress_shows_every_reached_row_and_target_in_order(px4):
+    """Stepped through on the vehicle: every row in order; the route's targets done in its
+    visiting order; flown + remaining is the mission's length measured from its file."""
+    status = px4.status('tour', MissionStatus.STATE_UPLOADED)
+    count = status.item_count
     progress = step_through(px4, 'tour')
     assert reached_rows(progress) == list(range(1, count + 1))
     assert all(p.item_count == count for p in progress)
     currents = [p.current_seq for p in progress]
     assert currents == sorted(currents) and currents[-1] == count
+
+    assert all(p.target_count == len(ORDER) for p in progress)
+    seen = []
+    for p in progress:
+        assert list(p.targets_done) == ORDER[:len(p.targets_done)]
+        left = ORDER[len(p.targets_done):]
+        assert p.next_target == (left[0] if left else -1)
+        if not seen or seen[-1] != list(p.targets_done):
+            seen.append(list(p.targets_done))
+    assert seen == [ORDER[:k] for k in range(len(ORDER) + 1)]
+    lines = mission_lines_m(status.waypoints_file)
+    for p in progress:
+        assert p.distance_flown_m + p.distance_remaining_m == pytest.approx(sum(lines), rel=1e-6)
+        assert p.time_remaining_s == pytest.approx(p.distance_remaining_m / 10.0)
+    flown = [p.distance_flown_m for p in progress]
+    # the last item (RTL) is current at the end: everything before its line is flown
+    assert flown == sorted(flown) and flown[-1] >= sum(lines[:-1]) - 0.01  # 8-decimal rows
     # PX4 numbers items from 0: the vehicle's current seq k is row k + 1 (its events come from
     # MAVSDK's callback thread, after the 'completed' ones)
     deadline = time.monotonic() + 5.0

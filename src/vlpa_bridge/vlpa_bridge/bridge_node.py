@@ -6,8 +6,11 @@ publishes `mission/status` (latched). Uploading, clearing and starting are expli
 refined route go to the vehicle by itself, and nothing ever starts a mission implicitly.
 
 `mission/progress` and `mission/start` number items as the rows of `mission.waypoints` (home
-row 0, the first flight item 1), whatever the firmware's own sequence numbers are.
+row 0, the first flight item 1), whatever the firmware's own sequence numbers are. Progress also
+tells which of the route's targets are done and the distance and time left (progress.py);
+`vehicle/state` (latched) carries the vehicle's arming, mode and mission state.
 """
+import time
 import math
 from dataclasses import replace
 import os
@@ -22,7 +25,7 @@ from rclpy.qos import qos_profile_sensor_data
 from rcl_interfaces.msg import ParameterDescriptor
 from sensor_msgs.msg import NavSatFix, NavSatStatus
 from vlpa_interfaces.msg import (ErrorCode, HomePosition, MissionOptions, MissionProgress,
-                                 MissionStatus, Route)
+                                 MissionStatus, Route, VehicleState)
 from vlpa_interfaces.srv import ClearMission, StartMission, UploadMission
 from vlpa_planning.conversions import error, path_to_latlon, returns_home
 from vlpa_planning.errors import PlanningError
@@ -33,6 +36,7 @@ from vlpa_bridge.builder import build_mission, check_inside_fence, geofence_from
 from vlpa_bridge.errors import BridgeCode, BridgeError
 from vlpa_bridge.link import CommandResult, LinkConfig, LinkState, MavlinkLink
 from vlpa_bridge.output_roots import default_roots, resolve_output_dir
+from vlpa_bridge.progress import mission_track, target_progress
 from vlpa_bridge.wire import compare_wire, to_wire
 from vlpa_bridge.qgc_files import read_mission_file, write_plan, write_waypoints
 
@@ -68,7 +72,10 @@ _PARAMS = (
      'which starts a PX4 mission'),
     ('signing_key_file', '', 'File with the MAVLink 2 signing key (32 bytes or 64 hex); empty: '
      'unsigned'),
+    ('cruise_speed_m_s', 10.0, 'Ground speed that time_remaining_s on mission/progress assumes, '
+     "m/s (10: ArduPilot Copter's WPNAV_SPEED default); 0: no time estimate"),
 )
+_POSITION_PROGRESS_S = 1.0  # progress republished this often while the vehicle moves
 
 
 def same_mission(a, b) -> bool:
@@ -127,11 +134,16 @@ class BridgeNode(Node):
         self._hidden_error: ErrorCode | None = None  # what the LINK_LOST overlay replaced
         self._uploaded: tuple | None = None  # (mission, status) the vehicle holds, verified
         self._link_state = LinkState.WAITING  # set by the link's threads, maybe before _link
-        self._progress = MissionProgress(last_reached_seq=-1)
+        self._progress = MissionProgress(last_reached_seq=-1, next_target=-1)
+        self._track = None  # (mission, its progress.Track) of the verified upload
+        self._flight = (None, None, None)  # current item, reached item, (lat, lon) position
+        self._progress_sent = 0.0
+        self._vehicle_state = VehicleState()
         self._status_pub = self.create_publisher(MissionStatus, 'mission/status', LATCHED)
         self._progress_pub = self.create_publisher(MissionProgress, 'mission/progress', 10)
         self._fix_pub = self.create_publisher(NavSatFix, 'vehicle/fix', qos_profile_sensor_data)
         self._home_pub = self.create_publisher(HomePosition, 'vehicle/home', LATCHED)
+        self._state_pub = self.create_publisher(VehicleState, 'vehicle/state', LATCHED)
         self._link = self._open_link()
         vehicle = MutuallyExclusiveCallbackGroup()
         self._input = PipelineSubscription(self, Route, 'route/refined', self._on_route,
@@ -156,7 +168,8 @@ class BridgeNode(Node):
         try:
             link = MavlinkLink(config, on_link_state=self._on_link_state,
                                on_progress=self._on_progress, on_position=self._on_position,
-                               on_home=self._on_home)
+                               on_home=self._on_home,
+                               on_vehicle_status=self._on_vehicle_status)
         except BridgeError as exc:
             self.get_logger().error(f'cannot open {url}: {exc.message}; files only')
             return None
@@ -195,7 +208,7 @@ class BridgeNode(Node):
         fence = geofence_from_bounds(g.nw_lat, g.nw_lon, g.se_lat, g.se_lon,
                                      self.get_parameter('fence_margin_m').value)
         check_inside_fence(mission, fence)
-        return replace(mission, fence=(fence,))
+        return replace(mission, fence=(fence,), target_ids=tuple(route.order))
 
     def _write_files(self, route: Route, mission) -> tuple[str, str]:
         folder = resolve_output_dir(route.output_dir, self.get_parameter('output_roots').value,
@@ -423,6 +436,7 @@ class BridgeNode(Node):
                                         plan_file=last.plan_file,
                                         waypoints_file=last.waypoints_file), last.state, err,
                           hides=original)
+            self._publish_state()
 
     def _on_home(self, lat: float, lon: float, alt_amsl_m: float) -> None:
         msg = HomePosition(latitude=lat, longitude=lon, altitude_amsl_m=alt_amsl_m)
@@ -433,24 +447,79 @@ class BridgeNode(Node):
         """Vehicle seq -> waypoints row: ArduPilot's seq is the row, PX4's seq 0 is row 1."""
         row = 0 if progress.item_index is None else progress.item_index + 1
         with self._lock:
-            mission_id = self._uploaded[1].mission_id if self._uploaded is not None else ''
-            msg = self._progress
-            if msg.mission_id != mission_id:
-                msg = self._progress = MissionProgress(mission_id=mission_id,
-                                                       last_reached_seq=-1)
-            msg.header.stamp = self.get_clock().now().to_msg()
+            msg = self._progress_of_upload()
+            current, reached, position = self._flight
             msg.item_count = progress.total
             if progress.kind == 'current':
                 msg.current_seq = row
+                current = progress.item_index
             else:
                 msg.last_reached_seq = row
-            self._progress_pub.publish(msg)
+                reached = progress.item_index
+            self._flight = (current, reached, position)
+            self._publish_progress()
+            if self._vehicle_state.current_seq != row and progress.kind == 'current':
+                self._vehicle_state.current_seq = row
+                self._publish_state()
+
+    def _progress_of_upload(self) -> MissionProgress:
+        """The progress message of the verified upload: a new upload starts a new one, and
+        forgets where the vehicle was in the previous mission (lock held)."""
+        uploaded = self._uploaded
+        mission_id = uploaded[1].mission_id if uploaded is not None else ''
+        if self._progress.mission_id != mission_id:
+            self._progress = MissionProgress(mission_id=mission_id, last_reached_seq=-1,
+                                             next_target=-1)
+            self._flight = (None, None, self._flight[2])
+        return self._progress
+
+    def _publish_progress(self) -> None:
+        """mission/progress: where the vehicle is in the verified upload (lock held)."""
+        msg = self._progress_of_upload()
+        uploaded = self._uploaded
+        if uploaded is not None:
+            mission = uploaded[0]
+            if self._track is None or self._track[0] is not mission:
+                self._track = (mission, mission_track(mission))
+            current, reached, position = self._flight
+            done = target_progress(mission, self._track[1], current, reached, position)
+            ids = mission.target_ids or tuple(range(len(mission.target_items)))
+            msg.target_count = len(mission.target_items)
+            msg.targets_done = [ids[k] for k in done.done]
+            msg.next_target = ids[done.next] if done.next is not None else -1
+            msg.distance_flown_m = done.flown_m
+            msg.distance_remaining_m = done.remaining_m
+            speed = self.get_parameter('cruise_speed_m_s').value
+            msg.time_remaining_s = done.remaining_m / speed if speed > 0 else math.nan
+        msg.header.stamp = self.get_clock().now().to_msg()
+        self._progress_sent = time.monotonic()
+        self._progress_pub.publish(msg)
+
+    def _on_vehicle_status(self, status) -> None:
+        with self._lock:
+            state = self._vehicle_state
+            state.autopilot, state.vehicle_type = status.autopilot, status.vehicle_type
+            state.armed, state.mode = status.armed, status.mode
+            state.system_status, state.mission_state = status.system_status, status.mission_state
+            self._publish_state()
+
+    def _publish_state(self) -> None:
+        with self._lock:
+            self._vehicle_state.link_up = self._link_state == LinkState.CONNECTED
+            self._vehicle_state.header.stamp = self.get_clock().now().to_msg()
+            self._state_pub.publish(self._vehicle_state)
 
     def _on_position(self, position) -> None:
         fix = navsat_fix(position)
         fix.header.stamp = self.get_clock().now().to_msg()
         fix.header.frame_id = 'gps'
         self._fix_pub.publish(fix)
+        with self._lock:
+            current, reached, _ = self._flight
+            self._flight = (current, reached, (position.lat, position.lon))
+            if self._uploaded is not None and current is not None and \
+                    time.monotonic() - self._progress_sent >= _POSITION_PROGRESS_S:
+                self._publish_progress()
 
     def destroy_node(self) -> None:
         if self._link is not None:

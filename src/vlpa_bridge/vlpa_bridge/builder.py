@@ -209,6 +209,7 @@ def build_mission(home_latlon: tuple[float, float], route_latlon: Sequence[tuple
     items = [MissionItem(MAV_CMD_NAV_TAKEOFF, frame, home[0], home[1], takeoff_alt,
                          (0.0, 0.0, 0.0, _KEEP_YAW))]
     first = 1 if _same_place(route[0], home) and 0 not in targets else 0
+    item_of_vertex = {}
     for i in range(first, len(route)):
         lat, lon = route[i]
         if i in targets and options.fly_around and options.firmware == 'px4':
@@ -224,6 +225,7 @@ def build_mission(home_latlon: tuple[float, float], route_latlon: Sequence[tuple
         else:
             items.append(MissionItem(MAV_CMD_NAV_WAYPOINT, frame, lat, lon, alt,
                                      (0.0, 0.0, 0.0, _KEEP_YAW)))
+        item_of_vertex[i] = len(items) - 1
     if options.land:
         land_at = home if options.return_home else route[-1]
         items.append(MissionItem(MAV_CMD_NAV_LAND, frame, land_at[0], land_at[1], ground,
@@ -231,7 +233,8 @@ def build_mission(home_latlon: tuple[float, float], route_latlon: Sequence[tuple
     elif options.return_home:
         items.append(MissionItem(MAV_CMD_NAV_RETURN_TO_LAUNCH, MAV_FRAME_MISSION, 0.0, 0.0, 0.0))
 
-    mission = Mission(home[0], home[1], float(options.home_alt_amsl_m), tuple(items))
+    mission = Mission(home[0], home[1], float(options.home_alt_amsl_m), tuple(items),
+                      target_items=tuple(item_of_vertex[i] for i in target_route_indices))
     validate_mission(mission, min_altitude_m=options.min_altitude_m,
                      max_altitude_m=options.max_altitude_m, max_items=options.max_items)
     return mission

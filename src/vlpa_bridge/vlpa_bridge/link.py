@@ -3,11 +3,11 @@ readback, clear, set current, start, and telemetry callbacks.
 
 One background thread reads every message and dispatches it (heartbeat -> link state, mission
 and command replies -> the operation waiting for them, MISSION_CURRENT / MISSION_ITEM_REACHED ->
-progress, GLOBAL_POSITION_INT -> position, with the latest GPS_RAW_INT fix); another sends our
-heartbeat; a third declares the link lost when the vehicle's heartbeat stops. Callbacks run on
-the reader thread and must return quickly. Operations are serialised, so the link may be shared
-between threads. Operations report failures as results with a BridgeCode; only a bad
-configuration raises.
+progress, GLOBAL_POSITION_INT -> position, with the latest GPS_RAW_INT fix, changes of the
+HEARTBEAT -> vehicle status); another sends our heartbeat; a third declares the link lost when
+the vehicle's heartbeat stops. Callbacks run on the reader thread and must return quickly.
+Operations are serialised, so the link may be shared between threads. Operations report
+failures as results with a BridgeCode; only a bad configuration raises.
 """
 
 from __future__ import annotations
@@ -170,6 +170,19 @@ class Progress:
 
 
 @dataclass(frozen=True)
+class VehicleStatus:
+    """The vehicle as its HEARTBEAT tells it (mode by name, from pymavlink's mode tables), and
+    the mission_state of its latest MISSION_CURRENT (MISSION_STATE_*, 0 when not sent)."""
+
+    autopilot: int
+    vehicle_type: int
+    armed: bool
+    mode: str
+    system_status: int
+    mission_state: int = 0
+
+
+@dataclass(frozen=True)
 class GpsFix:
     """The GNSS receiver's state from GPS_RAW_INT; None where the vehicle does not say."""
 
@@ -276,7 +289,8 @@ class MavlinkLink:
                  on_link_state: Callable[[LinkState], None] | None = None,
                  on_progress: Callable[[Progress], None] | None = None,
                  on_position: Callable[[VehiclePosition], None] | None = None,
-                 on_home: Callable[[float, float, float], None] | None = None):
+                 on_home: Callable[[float, float, float], None] | None = None,
+                 on_vehicle_status: Callable[[VehicleStatus], None] | None = None):
         if config.convention not in CONVENTIONS:
             raise BridgeError(BridgeCode.INVALID_INPUT,
                               f'convention must be one of {CONVENTIONS}, '
@@ -294,6 +308,8 @@ class MavlinkLink:
         self._on_progress = on_progress
         self._on_position = on_position
         self._on_home = on_home  # (lat, lon, altitude AMSL m) of each HOME_POSITION
+        self._on_vehicle_status = on_vehicle_status  # each change of VehicleStatus
+        self._vehicle_status: VehicleStatus | None = None
         self._gps: GpsFix | None = None
         try:
             self._conn = mavutil.mavlink_connection(
@@ -440,6 +456,11 @@ class MavlinkLink:
                 self._last_heartbeat = time.monotonic()
                 self._vehicle_type = msg.type
                 self._vehicle_autopilot = msg.autopilot
+                previous = self._vehicle_status
+                self._status_changed(VehicleStatus(
+                    msg.autopilot, msg.type, bool(msg.base_mode & _mav.MAV_MODE_FLAG_SAFETY_ARMED),
+                    self._mode_name(msg), msg.system_status,
+                    previous.mission_state if previous is not None else 0))
                 if self.state != LinkState.CONNECTED and self._on_home is not None:
                     # Autopilots send HOME_POSITION when it changes or when asked.
                     self._send(self._conn.mav.command_long_send, self._target_system,
@@ -455,6 +476,9 @@ class MavlinkLink:
             if msg.seq != self._last_current:
                 self._last_current = msg.seq
                 self._progress('current', msg.seq)
+            if self._vehicle_status is not None:
+                self._status_changed(replace(self._vehicle_status,
+                                             mission_state=getattr(msg, 'mission_state', 0)))
         elif kind == 'MISSION_ITEM_REACHED':
             self._progress('reached', msg.seq)
         elif kind == 'HOME_POSITION' and self._on_home is not None:
@@ -467,6 +491,21 @@ class MavlinkLink:
                 msg.lat / 1e7, msg.lon / 1e7, msg.alt / 1000.0, msg.relative_alt / 1000.0,
                 (msg.vx / 100.0, msg.vy / 100.0, msg.vz / 100.0), heading, msg.time_boot_ms,
                 self._gps))
+
+    def _mode_name(self, heartbeat) -> str:
+        """The flight mode by name; a generic autopilot's custom mode is read the way this
+        link's firmware numbers modes."""
+        if heartbeat.autopilot not in _CONVENTION_OF_AUTOPILOT and \
+                self.config.convention == 'px4':
+            return mavutil.interpret_px4_mode(heartbeat.base_mode, heartbeat.custom_mode)
+        return mavutil.mode_string_v10(heartbeat)
+
+    def _status_changed(self, status: VehicleStatus) -> None:
+        if status == self._vehicle_status:
+            return
+        self._vehicle_status = status
+        if self._on_vehicle_status is not None:
+            self._on_vehicle_status(status)
 
     def _progress(self, kind: str, seq: int) -> None:
         if self._on_progress is None:

@@ -54,10 +54,16 @@ class Geofence:
 @dataclass(frozen=True)
 class Mission:
     """Home (altitude AMSL, NaN when unknown) and the flight items; home is NOT among the
-    items. `fence`: the geofence uploaded with it (MAV_MISSION_TYPE_FENCE), none when empty."""
+    items. `fence`: the geofence uploaded with it (MAV_MISSION_TYPE_FENCE), none when empty.
+    `target_items`: for each target flown, in visiting order, the index in `items` of the item
+    that completes it (its orbit, the last waypoint on its circle, or its waypoint); empty for a
+    mission read from a file, which names no targets. `target_ids`: each of those targets'
+    index in its route's target list, when the mission was built from a route."""
 
     home_lat: float
     home_lon: float
     home_alt_amsl: float
     items: tuple[MissionItem, ...]
     fence: tuple[Geofence, ...] = ()
+    target_items: tuple[int, ...] = ()
+    target_ids: tuple[int, ...] = ()

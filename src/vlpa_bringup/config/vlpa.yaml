@@ -56,6 +56,7 @@
     command_timeout_s: 1.5
     retries: 5
     mission_start_command: true
+    cruise_speed_m_s: 10.0
 
 /**/mission:
   ros__parameters:

@@ -6,6 +6,7 @@
     vlpa demo [--out DIR]
     vlpa replay BAG [--topics TOPIC ...] [--namespace NS] [--rate R]
     vlpa upload FILE.plan|FILE.waypoints --connection URL
+    vlpa watch [--namespace NS] [--count N] [--timeout S]
     vlpa bench planning|perception|paper|soak|area [...]
 """
 import argparse
@@ -104,6 +105,11 @@ def cmd_upload(args) -> int:
     return upload_main(args.rest)
 
 
+def cmd_watch(args) -> int:
+    from vlpa_bringup.watch import main as watch_main
+    return watch_main(args, _stop_event())
+
+
 def cmd_bench(args) -> int:
     try:
         module = importlib.import_module(f'vlpa_bringup.bench.{args.name}')
@@ -172,6 +178,13 @@ def build_parser() -> argparse.ArgumentParser:
                             add_help=False)
     upload.add_argument('rest', nargs=argparse.REMAINDER)
     upload.set_defaults(func=cmd_upload)
+    watch = sub.add_parser('watch', help='print the vehicle\'s progress through its mission '
+                           'as it flies, a line per change')
+    watch.add_argument('--namespace', default='/vlpa', help='namespace of the graph (/vlpa)')
+    watch.add_argument('--count', type=int, default=0, help='stop after this many lines')
+    watch.add_argument('--timeout', type=float, default=0.0,
+                       help='stop after this many seconds (0: never)')
+    watch.set_defaults(func=cmd_watch)
     bench = sub.add_parser('bench', help='benchmarks: planning, perception, paper, soak, area')
     bench.add_argument('name')
     bench.add_argument('rest', nargs=argparse.REMAINDER)
@@ -184,7 +197,12 @@ def main(argv=None) -> int:
     # (SUBNET, with ROS_STATIC_PEERS for hosts discovery cannot reach): nodes started here
     # inherit it.
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    args, unknown = parser.parse_known_args(argv)
+    if hasattr(args, 'rest'):   # upload and bench parse their own options, --help included
+        args.rest = unknown + args.rest
+    elif unknown:
+        parser.error(f'unrecognized arguments: {" ".join(unknown)}')
     logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO,
                         format='[%(name)s] %(message)s')
     return args.func(args)

@@ -38,7 +38,8 @@ NODES = (
     NodeSpec('astar', 'vlpa_planning.astar_node',
              publishes=('route/refined', 'path', 'grid', 'markers')),
     NodeSpec('bridge', 'vlpa_bridge.bridge_node',
-             publishes=('mission/status', 'mission/progress', 'vehicle/fix', 'vehicle/home')),
+             publishes=('mission/status', 'mission/progress', 'vehicle/fix', 'vehicle/home',
+                        'vehicle/state')),
     NodeSpec('mission', 'vlpa_bringup.mission_node',
              publishes=('mission_request', 'mission/active')),
 )
