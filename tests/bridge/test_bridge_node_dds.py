@@ -634,6 +634,39 @@ def test_vehicle_killed_is_link_lost_within_the_timeout_and_recovers(px4):
         wait_link(px4, True, TIMEOUT_S)
 
 
+def test_after_link_loss_the_mission_is_read_back_and_never_overwritten(ros, tmp_path):
+    """The pymavlink vehicle comes back on the same port: first holding our mission (progress
+    goes on), then after a 'reboot' holding another one, which the bridge reports and leaves."""
+    port = free_udp_port()
+    bridge = Bridge(tmp_path, vehicle=SigningVehicle(port, firmware='px4'), firmware='px4')
+    try:
+        upload = bridge.call('upload', UploadMission.Request(route=make_route('kept')))
+        assert upload.error.code == ErrorCode.SUCCESS, upload.error.message
+        ours = bridge.vehicle.mission
+
+        for held in (ours, ours[:2]):
+            bridge.vehicle.stop()
+            wait_link(bridge, False, LINK_TIMEOUT_S + 2.0)
+            bridge.vehicle = SigningVehicle(port, firmware='px4')
+            bridge.vehicle.mission = held
+            wait_link(bridge, True, TIMEOUT_S)
+            assert bridge.vehicle.wait_for(lambda v: 'MISSION_REQUEST_LIST' in v.accepted), \
+                'the bridge did not read the mission back'
+            if held is ours:
+                bridge.wait_for(lambda: 'still holds it' in bridge.log.read_text(),
+                                'the readback after the link came back')
+                assert bridge.statuses[-1].state == MissionStatus.STATE_UPLOADED
+                assert bridge.statuses[-1].error.code == ErrorCode.SUCCESS
+        lost = bridge.status('kept', MissionStatus.STATE_FAILED)
+        assert lost.error.code == ErrorCode.READBACK_MISMATCH
+        assert 'no longer holds this mission' in lost.error.message
+        assert bridge.vehicle.mission == ours[:2] and bridge.vehicle.uploads == []
+        refused = bridge.call('start', StartMission.Request())
+        assert refused.error.code == ErrorCode.NOT_READY, refused.error.message
+    finally:
+        bridge.close()
+
+
 def test_ardupilot_auto_upload_and_home_at_seq_zero(ros, tmp_path):
     bridge = Bridge(tmp_path, firmware='ardupilot', auto_upload=True)
     try:

@@ -423,6 +423,11 @@ class BridgeNode(Node):
         link is down and the error it had comes back with the link."""
         self.get_logger().info(f'vehicle link: {state.value}')
         with self._lock:
+            if state == LinkState.CONNECTED and self._link_state == LinkState.LOST \
+                    and self._uploaded is not None:
+                # not on this (the link's reader) thread: the readback needs it to read
+                threading.Thread(target=self._check_after_link_loss, args=(self._uploaded,),
+                                 name='vlpa-bridge-recheck', daemon=True).start()
             self._link_state = state
             last, hidden = self._last_status, self._hidden_error
             original = last.error if hidden is None else hidden
@@ -437,6 +442,38 @@ class BridgeNode(Node):
                                         waypoints_file=last.waypoints_file), last.state, err,
                           hides=original)
             self._publish_state()
+
+    def _check_after_link_loss(self, uploaded) -> None:
+        """The link is back: read the vehicle's mission and compare it with the verified upload.
+        The same -> progress goes on as before. Another mission (a reboot, another ground
+        station) -> the upload is no longer ours to follow or start; FAILED with
+        READBACK_MISMATCH, and the vehicle's mission is left as it is until someone uploads."""
+        mission, status = uploaded
+        convention = self._link.config.convention
+        held = self._link.download()
+        with self._lock:
+            if self._uploaded is not uploaded:
+                return   # uploaded or cleared meanwhile: that result stands
+            if not held.ok:
+                self.get_logger().warning(
+                    f'mission {status.mission_id}: link back, but reading the vehicle\'s '
+                    f'mission failed ({held.code.name}: {held.message}); mission/start reads '
+                    'it again before arming')
+                return
+            difference = compare_wire(to_wire(mission, convention), list(held.items),
+                                      convention)
+            if difference is None:
+                self.get_logger().info(f'mission {status.mission_id}: link back, the vehicle '
+                                       'still holds it (read back)')
+                return
+            self._uploaded = None
+            message = (f'the link came back and the vehicle no longer holds this mission '
+                       f'({difference}); its mission was left as it is: upload again to '
+                       'replace it')
+            self.get_logger().error(f'mission {status.mission_id}: {message}')
+            self._publish(status, MissionStatus.STATE_FAILED,
+                          error(BridgeCode.READBACK_MISMATCH, message))
+            self._publish_progress()
 
     def _on_home(self, lat: float, lon: float, alt_amsl_m: float) -> None:
         msg = HomePosition(latitude=lat, longitude=lon, altitude_amsl_m=alt_amsl_m)
