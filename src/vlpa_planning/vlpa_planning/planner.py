@@ -17,7 +17,7 @@ from typing import Optional, Sequence
 
 import numpy as np
 
-from vlpa_planning import tsp
+from vlpa_planning import sorties, tsp
 from vlpa_planning.astar import GridSearch
 from vlpa_planning.errors import PlanningCode, PlanningError
 from vlpa_planning.grid import ObstacleGrid
@@ -27,6 +27,7 @@ Point = tuple[float, float]
 DENSE_MAX_WORK = 1_000_000  # points x grid cells up to which distances are exact for all pairs
 NEIGHBOURS = 12  # beyond it, exact distances to each point's nearest; straight lengths elsewhere
 REORDER_RISE = 0.005  # re-order once when exact legs make the tour longer than this fraction
+SPLIT_ROUNDS = 3  # sorties split again on corrected legs at most this often before refinement
 
 _last_search = threading.local()  # .search: the GridSearch of this thread's last grid
 
@@ -36,7 +37,9 @@ class OrderResult:
     """order: indices into the input targets, in visiting order (empty on failure).
     targets_px: the targets as planned (relocated ones moved), in input order.
     leg_lengths: estimated collision-free leg lengths along the order, home first, the return
-    leg last when closed; total_length their sum. method: TSP solver used; optimal: proven."""
+    leg last when closed; total_length their sum. method: TSP solver used; optimal: proven.
+    sortie_starts: where each flight begins in `order` ((0,): one flight); with several, the
+    leg lengths go sortie by sortie, each from home back to home."""
 
     code: PlanningCode
     message: str
@@ -47,12 +50,14 @@ class OrderResult:
     warnings: tuple[str, ...] = ()
     method: str = ''
     optimal: bool = False
+    sortie_starts: tuple[int, ...] = ()
 
 
 @dataclass(frozen=True)
 class RefineResult:
     """legs: one pixel polyline per leg (home -> t1, t1 -> t2, ..., [tN -> home]), each from its
-    start to its end point; path: all legs joined (shared ends once), home first."""
+    start to its end point; path: all legs joined (shared ends once), home first.
+    sortie_starts, sortie_lengths: see refine_sorties ((0,) and () from refine_route)."""
 
     code: PlanningCode
     message: str
@@ -62,6 +67,8 @@ class RefineResult:
     total_length: float = 0.0
     targets_px: tuple[Point, ...] = ()
     warnings: tuple[str, ...] = ()
+    sortie_starts: tuple[int, ...] = ()
+    sortie_lengths: tuple[float, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -116,10 +123,11 @@ def _point(p, what: str) -> Point:
 
 
 class _Failure(Exception):
-    def __init__(self, code: PlanningCode, message: str):
+    def __init__(self, code: PlanningCode, message: str, targets_px=()):
         super().__init__(message)
         self.code = code
         self.message = message
+        self.targets_px = tuple(targets_px)
 
 
 def _default_tolerance(grid: ObstacleGrid, tolerance: Optional[float]) -> float:
@@ -234,20 +242,13 @@ def order_targets(home_px, targets_px, grid: ObstacleGrid, closed: bool,
     more on the corrected lengths. The leg lengths returned are path lengths either way.
     """
     warnings: list = []
-    if len(targets_px) == 0:
-        return OrderResult(PlanningCode.NO_VIAPOINTS_GIVEN, 'no targets to visit')
     try:
-        home, pts = _prepare(home_px, targets_px, grid, goal_tolerance, warnings)
+        search, stops, dist, exact = _ordering_distances(home_px, targets_px, grid,
+                                                         goal_tolerance, smooth, neighbours,
+                                                         warnings)
     except _Failure as f:
-        return OrderResult(f.code, f.message, warnings=tuple(warnings))
-    search = search_for(grid)
-    stops = [home] + pts
-    dist, exact = estimate_distances(search, stops, smooth, neighbours)
-    unreachable = [i for i in range(len(pts)) if not math.isfinite(dist[0, i + 1])]
-    if unreachable:
-        return OrderResult(PlanningCode.NO_VALID_PATH,
-                           f'no collision-free path from home to target(s) {unreachable}',
-                           targets_px=tuple(pts), warnings=tuple(warnings))
+        return OrderResult(f.code, f.message, targets_px=f.targets_px, warnings=tuple(warnings))
+    pts = stops[1:]
     result = tsp.solve(dist, closed, method, time_budget_s)
     capped = result.capped
     if not exact.all():
@@ -268,7 +269,65 @@ def order_targets(home_px, targets_px, grid: ObstacleGrid, closed: bool,
                        f'{len(pts)} targets ordered ({result.method}, '
                        f'{"closed" if closed else "open"}), est. length {sum(legs):.1f}',
                        result.order, tuple(pts), legs, float(sum(legs)), tuple(warnings),
-                       result.method, result.optimal)
+                       result.method, result.optimal, (0,))
+
+
+def _ordering_distances(home_px, targets_px, grid, goal_tolerance, smooth, neighbours,
+                        warnings):
+    """(search, [home] + targets as planned, dist, exact) for ordering; raises _Failure (no
+    targets, bad points, a target no path from home reaches)."""
+    if len(targets_px) == 0:
+        raise _Failure(PlanningCode.NO_VIAPOINTS_GIVEN, 'no targets to visit')
+    home, pts = _prepare(home_px, targets_px, grid, goal_tolerance, warnings)
+    search = search_for(grid)
+    stops = [home] + pts
+    dist, exact = estimate_distances(search, stops, smooth, neighbours)
+    unreachable = [i for i in range(len(pts)) if not math.isfinite(dist[0, i + 1])]
+    if unreachable:
+        raise _Failure(PlanningCode.NO_VALID_PATH,
+                       f'no collision-free path from home to target(s) {unreachable}', pts)
+    return search, stops, dist, exact
+
+
+def _starts(parts) -> tuple[int, ...]:
+    """Where each of these consecutive parts begins in their concatenation."""
+    return tuple(int(v) for v in np.cumsum([0] + [len(p) for p in parts[:-1]]))
+
+
+def order_sorties(home_px, targets_px, grid: ObstacleGrid, limit: float, visit_lengths=None,
+                  time_budget_s: float = 0.3, goal_tolerance: Optional[float] = None,
+                  method: str = 'auto', smooth: bool = True,
+                  neighbours: Optional[int] = NEIGHBOURS) -> OrderResult:
+    """The targets in closed flights from home, each at most `limit` long: its legs (path
+    lengths as `order_targets` estimates them) plus its targets' `visit_lengths` (e.g.
+    `sorties.orbit_length`; default 0), by `sorties.plan_sorties`. Lower bounds on the chosen
+    legs are replaced by path lengths, and the targets split again when that puts a flight over
+    the limit (SPLIT_ROUNDS at most; `refine_sorties` then cuts what is still over). A target
+    whose own round trip exceeds the limit is NO_VALID_PATH naming it and its lengths."""
+    warnings: list = []
+    try:
+        search, stops, dist, exact = _ordering_distances(home_px, targets_px, grid,
+                                                         goal_tolerance, smooth, neighbours,
+                                                         warnings)
+    except _Failure as f:
+        return OrderResult(f.code, f.message, targets_px=f.targets_px, warnings=tuple(warnings))
+    pts = tuple(stops[1:])
+    visit = np.zeros(len(pts)) if visit_lengths is None else \
+        np.asarray(visit_lengths, np.float64)
+    for _ in range(SPLIT_ROUNDS):
+        plan = sorties.plan_sorties(dist, limit, visit, time_budget_s, method)
+        if plan.code != PlanningCode.SUCCESS:
+            return OrderResult(plan.code, plan.message, targets_px=pts,
+                               warnings=tuple(warnings))
+        for part in plan.sorties:
+            _correct_legs(search, stops, dist, exact, _route_nodes(part, True), smooth)
+        if all(sorties.sortie_length(dist, visit, p) <= limit for p in plan.sorties):
+            break
+    order = tuple(t for part in plan.sorties for t in part)
+    legs = tuple(float(dist[a, b]) for part in plan.sorties
+                 for a, b in zip(_route_nodes(part, True), _route_nodes(part, True)[1:]))
+    return OrderResult(PlanningCode.SUCCESS, plan.message, order, pts, legs, float(sum(legs)),
+                       tuple(warnings), 'sorties', False, _starts(plan.sorties))
 
 
 def plan_leg(grid: ObstacleGrid, start_px, goal_px, smooth: bool = True,
@@ -326,7 +385,115 @@ def refine_route(home_px, ordered_targets_px, grid: ObstacleGrid, closed: bool,
     return RefineResult(PlanningCode.SUCCESS,
                         f'{len(legs)} legs, {len(path)} points, length {sum(lengths):.1f}',
                         tuple(leg.points for leg in legs), tuple(path), lengths,
-                        float(sum(lengths)), tuple(pts), tuple(warnings))
+                        float(sum(lengths)), tuple(pts), tuple(warnings), (0,))
+
+
+def refine_sorties(home_px, ordered_targets_px, sortie_starts: Sequence[int],
+                   grid: ObstacleGrid, limit: float, visit_lengths=None, leg_length=None,
+                   smooth: bool = True, goal_tolerance: Optional[float] = None,
+                   target_ids: Optional[Sequence[int]] = None) -> RefineResult:
+    """Collision-free polylines for closed flights from home: the targets (in visiting order)
+    from sortie_starts[k] on form flight k.
+
+    A flight's length is its legs, each measured by `leg_length` (a pixel polyline's length;
+    default: the grid's ground length), plus its targets' `visit_lengths` (visiting order;
+    default 0). A flight over `limit` is cut further, keeping its order (Prins' split on its
+    flown legs, with the legs from and to home of its targets planned): refinement never
+    re-orders, it may only add flights, and says so in a warning. A target whose own flown round
+    trip exceeds the limit is NO_VALID_PATH naming it and its lengths. Numbering of targets in
+    messages as refine_route."""
+    warnings: list = []
+    count = len(ordered_targets_px)
+    if count == 0:
+        return RefineResult(PlanningCode.NO_VIAPOINTS_GIVEN, 'no targets to visit')
+    ids = _target_ids(count, target_ids)
+    if not (math.isfinite(limit) and limit > 0):
+        raise PlanningError(PlanningCode.INVALID_INPUT, f'flight limit {limit} is not positive')
+    starts = [int(s) for s in sortie_starts]
+    if not starts or starts[0] != 0 or any(b <= a for a, b in zip(starts, starts[1:])) \
+            or starts[-1] >= count:
+        raise PlanningError(PlanningCode.INVALID_INPUT, f'sortie starts {starts} do not cut '
+                            f'{count} targets into non-empty flights from the first')
+    visit = np.zeros(count) if visit_lengths is None else np.asarray(visit_lengths, np.float64)
+    if visit.shape != (count,):
+        raise PlanningError(PlanningCode.INVALID_INPUT, f'{len(visit)} visit lengths for '
+                            f'{count} targets')
+    try:
+        home, pts = _prepare(home_px, ordered_targets_px, grid, goal_tolerance, warnings,
+                             ids=ids)
+    except _Failure as f:
+        return RefineResult(f.code, f.message, warnings=tuple(warnings))
+    search = search_for(grid)
+    stops = pts + [home]  # index -1: home
+    legs: dict = {}
+
+    def leg(a: int, b: int):
+        """(points, length) of the leg from stop a to stop b; None when there is no path."""
+        if (a, b) not in legs:
+            path = search.astar(stops[a], stops[b], smooth)
+            legs[a, b] = None if path is None else \
+                (path.points, path.length if leg_length is None else float(leg_length(
+                    path.points)))
+        return legs[a, b]
+
+    cuts, unreachable, far = [], [], []
+    for k, (first, end) in enumerate(zip(starts, starts[1:] + [count])):
+        nodes = [-1] + list(range(first, end)) + [-1]
+        flown = [leg(a, b) for a, b in zip(nodes, nodes[1:])]
+        missing = [nodes[i + 1] for i, f in enumerate(flown) if f is None]
+        if missing:
+            unreachable.extend(f'target {ids[t]}' if t >= 0 else 'home (the return leg)'
+                               for t in missing)
+            continue
+        length = sum(f[1] for f in flown) + visit[first:end].sum()
+        if length <= limit:
+            cuts.append(first)
+            continue
+        alone = {t: (leg(-1, t), leg(t, -1)) for t in range(first, end)}
+        lost = [t for t, (there, back) in alone.items() if there is None or back is None]
+        if lost:
+            unreachable.extend(f'target {ids[t]}' for t in lost)
+            continue
+        trips = {t: there[1] + visit[t] + back[1] for t, (there, back) in alone.items()}
+        far.extend(f'target {ids[t]} ({trips[t]:.1f}: {alone[t][0][1]:.1f} from home)'
+                   for t in trips if trips[t] > limit)
+        if any(trips[t] > limit for t in trips):
+            continue
+        size = end - first
+        dist = np.zeros((size + 1, size + 1))
+        for j, t in enumerate(range(first, end), start=1):
+            dist[0, j], dist[j, 0] = alone[t][0][1], alone[t][1][1]
+            if t + 1 < end:
+                dist[j, j + 1] = legs[t, t + 1][1]
+        parts = sorties.split_tour(dist, visit[first:end], list(range(size)), limit)
+        cuts.extend(first + p[0] for p in parts)
+        warnings.append(f'flight {k + 1} is {length:.1f} long as flown, over the limit of '
+                        f'{limit:.1f}: cut into {len(parts)} flights')
+    if unreachable:
+        return RefineResult(PlanningCode.NO_VALID_PATH,
+                            f'no collision-free path to {", ".join(unreachable)}',
+                            targets_px=tuple(pts), warnings=tuple(warnings))
+    if far:
+        return RefineResult(PlanningCode.NO_VALID_PATH,
+                            f'no flight of at most {limit:.1f} reaches and returns from '
+                            f'{", ".join(far)} as flown', targets_px=tuple(pts),
+                            warnings=tuple(warnings))
+    flown, sortie_lengths = [], []
+    for first, end in zip(cuts, cuts[1:] + [count]):
+        nodes = [-1] + list(range(first, end)) + [-1]
+        flight = [leg(a, b) for a, b in zip(nodes, nodes[1:])]
+        flown.extend(flight)
+        sortie_lengths.append(float(sum(f[1] for f in flight) + visit[first:end].sum()))
+    path = list(flown[0][0])
+    for points, _ in flown[1:]:
+        path.extend(points[1:])
+    lengths = tuple(float(f[1]) for f in flown)
+    return RefineResult(PlanningCode.SUCCESS,
+                        f'{len(cuts)} flight(s), {len(flown)} legs, {len(path)} points, '
+                        f'length {sum(lengths):.1f}, longest flight {max(sortie_lengths):.1f} '
+                        f'of at most {limit:.1f}',
+                        tuple(f[0] for f in flown), tuple(path), lengths, float(sum(lengths)),
+                        tuple(pts), tuple(warnings), tuple(cuts), tuple(sortie_lengths))
 
 
 def orbit_conflicts(grid: ObstacleGrid, centres_px, radius: float) -> list[int]:
