@@ -215,3 +215,36 @@ def test_an_instruction_in_another_script_names_its_words_and_says_english_only(
         parse_instruction('Облетите каждое здание на высоте 100 м и вернитесь домой')
     assert caught.value.code == PerceptionCode.INSTRUCTION_NOT_UNDERSTOOD
     assert "'здание'" in caught.value.message and 'English only' in caught.value.message
+
+
+@pytest.mark.parametrize('text, limit_m, altitude_m', [
+    ('Fly over every house at 80 m, each flight at most 12 km, and come back.', 12000.0, 80.0),
+    ('Visit all buildings at 60 m in flights of at most 5 km. Avoid lakes.', 5000.0, 60.0),
+    ('Survey the barns at 200 ft; sorties no longer than 3000 m.', 3000.0, 200 * 0.3048),
+    ('Visit every house at 70 m. The battery lasts 20 minutes at 10 m/s.', 12000.0, 70.0),
+    ('Visit every house at 70 m; the battery lasts 0.5 h at 36 km/h; each flight at most 9 km.',
+     9000.0, 70.0),
+])
+def test_a_flight_limit_is_a_length_never_an_altitude(text, limit_m, altitude_m):
+    spec = parse_instruction(text)
+    assert spec.max_flight_m == pytest.approx(limit_m)
+    assert spec.altitude_m == pytest.approx(altitude_m)
+    assert not spec.ignored
+    assert any(r.startswith('flight limit') for r in spec.recognised)
+
+
+def test_no_flight_limit_unless_asked():
+    assert parse_instruction('Fly around each building at 100 m, return home.').max_flight_m == 0
+
+
+def test_flight_limit_errors():
+    with pytest.raises(PerceptionError) as info:
+        parse_instruction('Visit every house at 70 m. The battery lasts 20 minutes.')
+    assert info.value.code == PerceptionCode.INSTRUCTION_NOT_UNDERSTOOD
+    assert 'cruise speed' in info.value.message
+    with pytest.raises(PerceptionError) as info:
+        parse_instruction('Visit every house, each flight at most 5 km, flights of at most 7 km.')
+    assert info.value.code == PerceptionCode.CONTRADICTORY_INSTRUCTION
+    with pytest.raises(PerceptionError) as info:
+        parse_instruction('Visit every house, each flight at most 0 km.')
+    assert info.value.code == PerceptionCode.INVALID_INPUT

@@ -15,3 +15,7 @@ bool land                    # land at the end (NAV_LAND) instead of RTL: at hom
                              # return_home, unless land_at_last_target
 bool land_at_last_target     # with land, only when the instruction asks ("land there"): land at
                              # the last target, not at home; nothing checks that spot (a roof?)
+float64 max_flight_m         # longest flight, metres: every leg as flown (take-off to the return
+                             # home) plus every orbit (2 pi r x turns). > 0: the targets are split
+                             # into sorties, closed flights from home each within it (a mission
+                             # with a limit always returns home); 0: no limit, one flight

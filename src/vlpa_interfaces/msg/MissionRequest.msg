@@ -13,4 +13,6 @@ bool has_home_alt            # true: home_alt_amsl_m is known (AMSL altitudes ne
 float64 home_alt_amsl_m      # home altitude above mean sea level, metres, when has_home_alt
 bool override_options        # true: use `options` instead of what the instruction says
 MissionOptions options
+float64 max_flight_m         # > 0: the flight limit in metres (options.max_flight_m), over the
+                             # instruction's or `options`'; 0: theirs
 string output_dir            # where the bridge writes this mission's files; empty: its default

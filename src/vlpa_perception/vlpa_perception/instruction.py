@@ -10,6 +10,10 @@ The parser scans the text for cues (pattern matches) in reading order:
   flown as its absolute value): orbit radius when "radius"/"distance" is next to it, take-off
   height when the clause is about taking off or climbing, else flight altitude; "AMSL"/"above
   sea level" switches the altitude frame to ``'amsl'``;
+* a flight limit: "each flight at most 12 km", "flights of at most 5 km" (also "sorties",
+  "up to", "no more/longer than"), or a battery time with a cruise speed, "the battery lasts 20
+  minutes at 10 m/s" (a time without a speed is INSTRUCTION_NOT_UNDERSTOOD: nothing here knows
+  the vehicle's speed); both given: the shorter;
 * "fly around"/"orbit"/"circle" vs "fly over"; "return (home)"/"RTL" vs "do not return";
   "land" (at home: it implies returning, as does "land at the take-off point") vs "do not land";
   only "land there" / "land at the last target" lands where the route ends (on the last target,
@@ -78,6 +82,16 @@ _AMSL_RE = re.compile(r'^\s*' + _AMSL_WORDS)
 _RADIUS_RE = re.compile(r'\b(?:radius|distance|away)\b')
 _TAKEOFF_CTX_RE = re.compile(r'\b(?:' + _TAKEOFF + r'|climb(?:s|ing)?|ascend(?:s|ing)?|launch)\b')
 _SENTENCE_RE = re.compile(r'[.;!?\n]+(?:\s|$)')
+_FLIGHT_LIMIT_RE = re.compile(
+    r'\b(?:(?:each|every|any|one|a|per|the) (?:flight|sortie)|flights|sorties)'
+    r'(?: (?:is|are|must|should|can|may|be|of|lasts?|limited|to|long))*'
+    r' (?:at most|up to|no (?:more|longer) than|not (?:more|longer) than|max(?:imum)?(?: of)?)'
+    r' (\d+(?:\.\d+)?)\s*(km|kilomet(?:er|re)s?|m|met(?:er|re)s?|ft|feet)(?: long)?(?![\w])')
+_BATTERY_RE = re.compile(
+    r'\b(?:the )?battery (?:lasts?|life is|holds?|is good for|gives|allows)'
+    r'(?: about| around| roughly| only)? (\d+(?:\.\d+)?)\s*(min(?:ute)?s?|h|hours?)(?![\w])')
+_SPEED_RE = re.compile(r'(?:\b(?:at|of|speed|cruising|cruise) )?(\d+(?:\.\d+)?)\s*'
+                       r'(m/s|km/h|kmh|kph)(?![\w/])')
 _CLAUSE_BREAK_RE = re.compile(r'[,.;!?\n]|\bthen\b|\band\b|\bafter\b')
 
 _STOPWORDS = frozenset("""
@@ -104,6 +118,7 @@ class MissionSpec:
     land: bool = False
     land_at_last_target: bool = False
     takeoff_altitude_m: float | None = None
+    max_flight_m: float = 0.0  # longest flight, metres (0: no limit)
     recognised: list[str] = field(default_factory=list)
     ignored: list[str] = field(default_factory=list)
 
@@ -200,6 +215,36 @@ def _scan_lengths(scan: _Scan, spec: MissionSpec, sentence_starts: list[int]) ->
         spec.orbit_radius_m = radius
         spec.fly_around = True
     spec.takeoff_altitude_m = takeoff
+
+
+def _scan_flight_limit(scan: _Scan, spec: MissionSpec) -> None:
+    """Before the lengths: "12 km" of a flight limit is no altitude, "10 m/s" no "10 m"."""
+    limits = []
+    for match in scan.take(_FLIGHT_LIMIT_RE):
+        limits.append(_to_metres(float(match.group(1)), match.group(2)))
+        scan.recognised.append(f'flight limit {limits[-1]:g} m (from "{match.group(0)}")')
+    battery = scan.take(_BATTERY_RE)
+    if battery:
+        speeds = scan.take(_SPEED_RE)
+        said = battery[0].group(0)
+        if not speeds:
+            raise PerceptionError(
+                PerceptionCode.INSTRUCTION_NOT_UNDERSTOOD,
+                f'"{said}" is a flight time, and the planner limits a flight by its length: '
+                'give the cruise speed too ("at 10 m/s") or the length ("each flight at most '
+                '12 km")')
+        per_s = [float(m.group(1)) / (1.0 if m.group(2) == 'm/s' else 3.6) for m in speeds]
+        speed = _single_value(per_s, 'cruise speeds', scan.recognised)
+        minutes = float(battery[0].group(1)) * (60.0 if battery[0].group(2)[0] == 'h' else 1.0)
+        limits.append(minutes * 60.0 * speed)
+        scan.recognised.append(f'flight limit {limits[-1]:g} m ({minutes:g} min at {speed:g} m/s, '
+                               f'from "{said}" and "{speeds[0].group(0).strip()}")')
+    if any(value <= 0 for value in limits):
+        raise PerceptionError(PerceptionCode.INVALID_INPUT, 'a flight limit must be > 0 m')
+    if battery and len(limits) > 1:
+        spec.max_flight_m = min(limits)
+    else:
+        spec.max_flight_m = _single_value(limits, 'flight limits', scan.recognised) or 0.0
 
 
 def _scan_options(scan: _Scan, spec: MissionSpec) -> None:
@@ -300,6 +345,7 @@ def parse_instruction(text: str, default_altitude_m: float = 100.0,
                        orbit_radius_m=float(default_orbit_radius_m))
     sentence_starts = [0] + [m.end() for m in _SENTENCE_RE.finditer(normalised)]
     _scan_options(scan, spec)
+    _scan_flight_limit(scan, spec)
     _scan_lengths(scan, spec, sentence_starts)
     _scan_objects(scan, spec)
     spec.ignored = scan.leftover_words()

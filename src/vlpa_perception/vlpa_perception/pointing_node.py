@@ -90,7 +90,7 @@ def _options_msg(spec) -> MissionOptions:
         takeoff_altitude_m=float(spec.takeoff_altitude_m or 0.0), fly_around=spec.fly_around,
         orbit_radius_m=float(spec.orbit_radius_m), orbit_turns=1.0,
         return_home=spec.return_home, land=spec.land,
-        land_at_last_target=spec.land_at_last_target)
+        land_at_last_target=spec.land_at_last_target, max_flight_m=float(spec.max_flight_m))
 
 
 class _Loading:
@@ -265,6 +265,8 @@ class PointingNode(Node):
         if spec.ignored:
             scene.warnings.append(f'words not understood: {", ".join(spec.ignored)}')
         scene.options = request.options if request.override_options else _options_msg(spec)
+        if request.max_flight_m != 0:  # a bad one (< 0, NaN) reaches the tsp node, which says so
+            scene.options.max_flight_m = request.max_flight_m
         image, georef, notes, no_data = self._image(request)
         if georef is None:
             raise PerceptionError(
