@@ -13,8 +13,18 @@ bool closed                  # true: the route returns home
 nav_msgs/Path path           # the flown path in "map" (ENU metres, origin at home), home first
                              # (and last when closed); z = cruise altitude in options' frame
 uint32[] target_pose_index   # for each entry of `order`, the index in path.poses of that target
-float64[] leg_lengths_m      # true WGS-84 length of each leg (home -> first, ..., last -> home)
+float64[] leg_lengths_m      # true WGS-84 length of each leg (home -> first, ..., last -> home),
+                             # sortie after sortie
 float64 length_m             # sum of leg_lengths_m
+uint32[] sortie_starts       # the flights (sorties), each from home back home within
+                             # options.max_flight_m: the index in `order` of each one's first
+                             # target, ascending from 0; [0]: one flight (empty: failed)
+uint32[] sortie_pose_starts  # per sortie, the index in path.poses of its take-off (home) pose:
+                             # sortie k flies the poses from it to the next sortie's (shared),
+                             # the last sortie to the end of the path
+float64[] sortie_lengths_m   # per sortie, what max_flight_m bounds: its legs (as leg_lengths_m:
+                             # straight in route/ordered, flown in route/refined) plus its orbits
+                             # (2 pi r x turns per target when options.fly_around)
 float64 planning_time_s      # time this stage took
 MissionOptions options
 string output_dir

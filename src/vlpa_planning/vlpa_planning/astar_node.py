@@ -4,7 +4,9 @@ latched), and `plan_path` (nav_msgs/srv/GetPlan) for one leg on the latest missi
 Every leg of the ordered route is replaced by an 8-connected A* path, shortened by line of sight,
 on the obstacle grid (vlpa_planning.planner). A leg that cannot be planned fails the route with
 NO_VALID_PATH naming the target: no leg is ever dropped. When the mission orbits its targets
-(options.fly_around), a warning names each target whose orbit crosses an obstacle.
+(options.fly_around), a warning names each target whose orbit crosses an obstacle. With a flight
+limit (options.max_flight_m) each sortie is refined and measured as flown (true WGS-84 legs plus
+its orbits); one over the limit is cut into more sorties in its order, so none flies over it.
 """
 import time
 
@@ -15,11 +17,13 @@ from nav_msgs.srv import GetPlan
 from visualization_msgs.msg import MarkerArray
 from vlpa_interfaces.msg import ErrorCode, Route
 
-from vlpa_planning.conversions import (MAP_FRAME, error, fill_route_geometry, georef_from_msg,
-                                       path_from_pixels, path_to_pixels, route_from)
+from vlpa_planning.conversions import (MAP_FRAME, error, fill_route_geometry, flight_limit,
+                                       georef_from_msg, path_from_pixels, path_to_pixels,
+                                       pixel_path_length_m, route_from, visit_length)
 from vlpa_planning.errors import PlanningError
 from vlpa_planning.markers import route_markers
-from vlpa_planning.planner import orbit_conflicts, plan_leg, refine_route, warm_up
+from vlpa_planning.planner import (orbit_conflicts, plan_leg, refine_route, refine_sorties,
+                                   warm_up)
 from vlpa_planning.ros_common import (LATCHED, PipelineSubscription, declare_grid_parameters,
                                       grid_of, spin, stage_error)
 
@@ -85,13 +89,21 @@ class AstarNode(Node):
             grid = grid_of(self, ordered)
             home_px = georef.latlon_to_pixel(ordered.home.latitude, ordered.home.longitude)
             stops = [(ordered.targets[i].x, ordered.targets[i].y) for i in ordered.order]
-            result = refine_route(home_px, stops, grid, closed=ordered.closed,
-                                  smooth=self.get_parameter('smooth').value,
-                                  target_ids=ordered.order)
+            smooth = self.get_parameter('smooth').value
+            limit = flight_limit(ordered.options)
+            if limit > 0:
+                result = refine_sorties(
+                    home_px, stops, list(ordered.sortie_starts) or [0], grid, limit,
+                    [visit_length(ordered.options)] * len(stops),
+                    lambda points: pixel_path_length_m(points, georef), smooth,
+                    target_ids=ordered.order)
+            else:
+                result = refine_route(home_px, stops, grid, closed=ordered.closed, smooth=smooth,
+                                      target_ids=ordered.order)
             route.warnings.extend(result.warnings)
             route.error = error(result.code, result.message)
             if result.code == ErrorCode.SUCCESS:
-                fill_route_geometry(route, result.legs, georef)
+                fill_route_geometry(route, result.legs, georef, result.sortie_starts)
                 route.warnings.extend(orbit_warnings(ordered, grid, result.targets_px))
                 planned = (grid, georef, home_px)
         except Exception as exc:  # every failure becomes the route's code, none kills the node
@@ -115,8 +127,9 @@ class AstarNode(Node):
                                                 self.get_parameter('obstacle_radius_px').value,
                                                 route.header.stamp))
         self.get_logger().info(
-            f'mission {route.mission_id}: refined {len(route.leg_lengths_m)} legs, '
-            f'{route.length_m:.0f} m, {route.planning_time_s * 1e3:.1f} ms')
+            f'mission {route.mission_id}: refined {len(route.leg_lengths_m)} legs in '
+            f'{len(route.sortie_starts)} flight(s), {route.length_m:.0f} m, '
+            f'{route.planning_time_s * 1e3:.1f} ms')
 
     def _on_plan_path(self, request, response):
         """start/goal in `map` of the latest mission; `tolerance` (m) lets the goal move to the

@@ -2,14 +2,18 @@
 
 Shared by every node of the graph, so the tile, home and `map` frame mean the same everywhere.
 """
+import math
+
 from geometry_msgs.msg import Point32, Polygon, PoseStamped
 from nav_msgs.msg import Path
 from vlpa_interfaces.msg import (ErrorCode, GeoReference as GeoReferenceMsg, MissionOptions,
                                  PointedObject, Route)
 
+from vlpa_planning.errors import PlanningCode, PlanningError
 from vlpa_planning.geo import (AffineGeoReference, AnyGeoReference, GeoReference, LocalFrame,
                                path_length_m)
 from vlpa_planning.grid import ObstacleGrid
+from vlpa_planning.sorties import orbit_length
 
 MAP_FRAME = 'map'
 
@@ -40,6 +44,46 @@ def returns_home(options: MissionOptions) -> bool:
     """Whether the mission ends at home: asked to return, or to land (at home) anywhere but at
     the last target (MissionOptions.msg)."""
     return options.return_home or (options.land and not options.land_at_last_target)
+
+
+def flight_limit(options: MissionOptions) -> float:
+    """options.max_flight_m, 0 when there is none; PlanningError(INVALID_INPUT) when it is
+    negative or not finite, or asks for sorties (closed flights) of a mission that lands at its
+    last target."""
+    limit = float(options.max_flight_m)
+    if not (math.isfinite(limit) and limit >= 0.0):
+        raise PlanningError(PlanningCode.INVALID_INPUT, f'max_flight_m {limit} must be a finite '
+                            'length >= 0 (0: no limit)')
+    if limit > 0.0 and options.land_at_last_target:
+        raise PlanningError(PlanningCode.INVALID_INPUT, 'a flight limit splits the targets into '
+                            'flights that return home, so none lands at the last target: '
+                            'drop one of the two')
+    return limit
+
+
+def visit_length(options: MissionOptions) -> float:
+    """What flying at one target adds to a flight: its orbit when fly_around (as the bridge
+    flies it: orbit_turns, 0 meaning 1), else nothing."""
+    if not options.fly_around or options.orbit_radius_m <= 0:
+        return 0.0
+    return orbit_length(options.orbit_radius_m, options.orbit_turns or 1.0)
+
+
+def sortie_ranges(route) -> list[tuple[int, int]]:
+    """Each sortie's targets as a [first, end) range of route.order (sortie_starts; none
+    given: one flight)."""
+    starts = list(route.sortie_starts) or [0]
+    return list(zip(starts, starts[1:] + [len(route.order)]))
+
+
+def sortie_path(route, k: int) -> tuple[list, list[int]]:
+    """Sortie k's poses (take-off at home to its end) and its targets' indices among them."""
+    pose_starts = list(route.sortie_pose_starts) or [0]
+    first, end = sortie_ranges(route)[k]
+    begin = pose_starts[k]
+    stop = pose_starts[k + 1] + 1 if k + 1 < len(pose_starts) else len(route.path.poses)
+    return (list(route.path.poses[begin:stop]),
+            [i - begin for i in route.target_pose_index[first:end]])
 
 
 def default_home_pixel(georef: AnyGeoReference) -> tuple[float, float]:
@@ -115,25 +159,43 @@ def obstacle_grid(msg, cell_px: float, margin_m: float, obstacle_radius_px: floa
         margin_m=margin_m, metres_per_px=georef.metres_per_pixel())
 
 
-def fill_route_geometry(route, legs_px, georef: AnyGeoReference) -> None:
-    """Set route.path, target_pose_index, leg_lengths_m and length_m from pixel legs.
+def pixel_path_length_m(points_px, georef: AnyGeoReference) -> float:
+    """True WGS-84 length of a pixel polyline."""
+    return path_length_m([georef.pixel_to_latlon(x, y) for x, y in points_px])
 
-    `legs_px[k]` is the polyline of leg k (home -> first target, ..., last -> home when closed);
-    consecutive legs share their end points, which appear once in the path.
+
+def fill_route_geometry(route, legs_px, georef: AnyGeoReference,
+                        sortie_starts=(0,)) -> None:
+    """Set route.path, target_pose_index, leg_lengths_m, length_m and the sortie fields from
+    pixel legs (route.order and route.closed set).
+
+    Sortie k holds the targets from sortie_starts[k] of route.order on; `legs_px` are its legs
+    after the previous sortie's: home -> its first target, ..., its last -> home when closed.
+    Consecutive legs share their end points, which appear once in the path.
     """
     home = (route.home.latitude, route.home.longitude)
-    points, target_index, lengths = [], [], []
-    for k, leg in enumerate(legs_px):
-        leg = [tuple(p) for p in leg]
-        points.extend(leg if not points else leg[1:])
-        if k < len(route.order):
-            target_index.append(len(points) - 1)
-        lengths.append(path_length_m([georef.pixel_to_latlon(x, y) for x, y in leg]))
+    route.sortie_starts = [int(s) for s in sortie_starts]
+    legs = iter(legs_px)
+    visit = visit_length(route.options)
+    points, target_index, lengths, pose_starts, sortie_lengths = [], [], [], [], []
+    for first, end in sortie_ranges(route):
+        pose_starts.append(max(len(points) - 1, 0))
+        flown = 0.0
+        for k in range(end - first + route.closed):
+            leg = [tuple(p) for p in next(legs)]
+            points.extend(leg if not points else leg[1:])
+            if k < end - first:
+                target_index.append(len(points) - 1)
+            lengths.append(pixel_path_length_m(leg, georef))
+            flown += lengths[-1]
+        sortie_lengths.append(flown + (end - first) * visit)
     route.path = path_from_pixels(points, georef, home, route.options.altitude_m,
                                   route.header.stamp)
     route.target_pose_index = target_index
     route.leg_lengths_m = lengths
     route.length_m = float(sum(lengths))
+    route.sortie_pose_starts = pose_starts
+    route.sortie_lengths_m = sortie_lengths
 
 
 def route_from(msg, error_code: ErrorCode, stamp):

@@ -4,6 +4,8 @@ Orders the scene's targets from home on obstacle-aware distances (vlpa_planning.
 ordered route's legs are straight, the A* node refines them. A mission that returns home gets
 the return leg (the route is closed) whatever the `tour` parameter, which only chooses the
 ordering objective; `tour: closed` also closes the route of a mission that does not return.
+With a flight limit (options.max_flight_m > 0) the targets are split into sorties, closed
+flights from home each within it (vlpa_planning.sorties), and the route is closed.
 """
 import time
 
@@ -12,9 +14,9 @@ from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
 from vlpa_interfaces.msg import ErrorCode, Route, Scene
 from vlpa_interfaces.srv import OrderWaypoints
 
-from vlpa_planning.conversions import (error, fill_route_geometry, georef_from_msg, returns_home,
-                                       route_from)
-from vlpa_planning.planner import order_targets, warm_up
+from vlpa_planning.conversions import (error, fill_route_geometry, flight_limit, georef_from_msg,
+                                       returns_home, route_from, visit_length)
+from vlpa_planning.planner import order_sorties, order_targets, warm_up
 from vlpa_planning.ros_common import (LATCHED, PipelineSubscription, declare_grid_parameters,
                                       grid_of, spin, stage_error)
 
@@ -48,21 +50,28 @@ class TspNode(Node):
         route = route_from(scene, scene.error, self.get_clock().now().to_msg())
         if scene.error.code != ErrorCode.SUCCESS:
             return route
-        route.closed = returns_home(scene.options) or self._closed_objective(scene)
         try:
-            self._order(scene, route)
+            limit = flight_limit(scene.options)
+            route.closed = limit > 0 or returns_home(scene.options) or \
+                self._closed_objective(scene)
+            self._order(scene, route, limit)
         except Exception as exc:  # every failure becomes the route's code, none kills the node
             route.error = stage_error(self, scene.mission_id, 'ordering', exc)
         route.planning_time_s = time.perf_counter() - started
         return route
 
-    def _order(self, scene: Scene, route: Route) -> None:
+    def _order(self, scene: Scene, route: Route, limit: float) -> None:
         georef = georef_from_msg(scene.georef)
         home_px = georef.latlon_to_pixel(scene.home.latitude, scene.home.longitude)
         targets_px = [(t.x, t.y) for t in scene.targets]
-        result = order_targets(home_px, targets_px, grid_of(self, scene),
-                               closed=self._closed_objective(scene),
-                               time_budget_s=self.get_parameter('time_budget_s').value)
+        budget = self.get_parameter('time_budget_s').value
+        if limit > 0:
+            result = order_sorties(home_px, targets_px, grid_of(self, scene), limit,
+                                   [visit_length(scene.options)] * len(targets_px),
+                                   time_budget_s=budget)
+        else:
+            result = order_targets(home_px, targets_px, grid_of(self, scene),
+                                   closed=self._closed_objective(scene), time_budget_s=budget)
         route.warnings.extend(result.warnings)
         route.error = error(result.code, result.message)
         if result.code != ErrorCode.SUCCESS:
@@ -72,16 +81,19 @@ class TspNode(Node):
             if (target.x, target.y) != tuple(planned):
                 target.x, target.y = (float(v) for v in planned)
                 target.latitude, target.longitude = georef.pixel_to_latlon(*planned)
-        stops = [home_px] + [result.targets_px[i] for i in route.order] + \
-            [home_px] * route.closed
-        fill_route_geometry(route, list(zip(stops, stops[1:])), georef)
+        legs = []
+        for part in _parts(route.order, result.sortie_starts):
+            stops = [home_px] + [result.targets_px[i] for i in part] + [home_px] * route.closed
+            legs.extend(zip(stops, stops[1:]))
+        fill_route_geometry(route, legs, georef, result.sortie_starts)
 
     def _on_scene(self, scene: Scene) -> None:
         route = self.order(scene)
         if route.error.code == ErrorCode.SUCCESS:
             self.get_logger().info(
-                f'mission {scene.mission_id}: ordered {len(route.order)} targets, '
-                f'{route.length_m:.0f} m straight, {route.planning_time_s * 1e3:.1f} ms')
+                f'mission {scene.mission_id}: ordered {len(route.order)} targets in '
+                f'{len(route.sortie_starts)} flight(s), {route.length_m:.0f} m straight, '
+                f'{route.planning_time_s * 1e3:.1f} ms')
         elif scene.error.code == ErrorCode.SUCCESS:
             self.get_logger().warning(f'mission {scene.mission_id}: {route.error.name}: '
                                       f'{route.error.message}')
@@ -90,6 +102,12 @@ class TspNode(Node):
     def _on_order(self, request, response):
         response.route = self.order(request.scene)
         return response
+
+
+def _parts(order, starts):
+    """`order` cut at `starts`."""
+    ends = list(starts[1:]) + [len(order)]
+    return [order[a:b] for a, b in zip(starts, ends)]
 
 
 def main(args=None):
