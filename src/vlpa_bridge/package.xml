@@ -7,6 +7,7 @@
   <maintainer email="maintainers@vlpa.dev">vlpa maintainers</maintainer>
   <license>Apache-2.0</license>
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>nav_msgs</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>vlpa_interfaces</exec_depend>

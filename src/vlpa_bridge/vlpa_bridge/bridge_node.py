@@ -1,7 +1,9 @@
 """The MAVLink bridge node: refined route -> mission files, verified upload, vehicle progress.
 
-Subscribes `route/refined`; for each mission writes `mission.plan` and `mission.waypoints` and
-publishes `mission/status` (latched). Uploading, clearing and starting are explicit services
+Subscribes `route/refined`; for each mission writes `mission.plan` and `mission.waypoints` (a
+route of several sorties: `mission_1.plan`, `mission_1.waypoints`, `mission_2.plan`, ..., each a
+complete flight from take-off to RTL or landing at home) and publishes `mission/status`
+(latched). Uploading, clearing and starting are explicit services
 (`mission/upload`, `mission/clear`, `mission/start`); only the `auto_upload` parameter makes a
 refined route go to the vehicle by itself, and nothing ever starts a mission implicitly.
 
@@ -11,6 +13,7 @@ row 0, the first flight item 1), whatever the firmware's own sequence numbers ar
 import math
 from dataclasses import replace
 import os
+import re
 import traceback
 import threading
 from collections import OrderedDict
@@ -20,11 +23,13 @@ from rclpy.node import Node
 from rclpy.time import Time
 from rclpy.qos import qos_profile_sensor_data
 from rcl_interfaces.msg import ParameterDescriptor
+from nav_msgs.msg import Path
 from sensor_msgs.msg import NavSatFix, NavSatStatus
 from vlpa_interfaces.msg import (ErrorCode, HomePosition, MissionOptions, MissionProgress,
                                  MissionStatus, Route)
 from vlpa_interfaces.srv import ClearMission, StartMission, UploadMission
-from vlpa_planning.conversions import error, path_to_latlon, returns_home
+from vlpa_planning.conversions import (error, flight_limit, path_to_latlon, returns_home,
+                                       sortie_path, sortie_ranges)
 from vlpa_planning.errors import PlanningError
 from vlpa_planning.ros_common import LATCHED, PipelineSubscription, spin
 
@@ -37,6 +42,7 @@ from vlpa_bridge.wire import compare_wire, to_wire
 from vlpa_bridge.qgc_files import read_mission_file, write_plan, write_waypoints
 
 _KEEP_MISSIONS = 32
+_SORTIE_FILE_RE = re.compile(r'mission(?:_\d+)?\.(?:plan|waypoints)')
 # Upload failures that happen before any mission message goes out
 _NOTHING_SENT = (BridgeCode.INVALID_MISSION, BridgeCode.LIMIT_VIOLATION, BridgeCode.NOT_READY)
 
@@ -113,6 +119,17 @@ def navsat_fix(position) -> NavSatFix:
     return fix
 
 
+def _sortie_status(status: MissionStatus, index: int) -> MissionStatus:
+    """A copy of a written mission's status about its sortie `index` (0-based)."""
+    return MissionStatus(mission_id=status.mission_id,
+                         item_count=status.sortie_item_counts[index],
+                         plan_file=status.sortie_plan_files[index],
+                         waypoints_file=status.sortie_waypoints_files[index], sortie=index + 1,
+                         sortie_plan_files=status.sortie_plan_files,
+                         sortie_waypoints_files=status.sortie_waypoints_files,
+                         sortie_item_counts=status.sortie_item_counts)
+
+
 class BridgeNode(Node):
 
     def __init__(self):
@@ -165,11 +182,16 @@ class BridgeNode(Node):
 
     # ---- route -> mission -> files --------------------------------------------------------
 
-    def _build(self, route: Route):
-        """The mission of a route, its altitudes in the options' frame. The home altitude AMSL
-        is the route home's when finite, else the `home_alt_amsl_m` parameter (NaN: unknown)."""
+    def _build(self, route: Route) -> list:
+        """The missions of a route, one per sortie, its altitudes in the options' frame. The
+        home altitude AMSL is the route home's when finite, else the `home_alt_amsl_m`
+        parameter (NaN: unknown). With a flight limit every sortie returns home."""
         home = (route.home.latitude, route.home.longitude)
         options = route.options
+        try:
+            limited = flight_limit(options) > 0
+        except PlanningError as exc:
+            raise BridgeError(BridgeCode.INVALID_INPUT, f'bad route: {exc.message}') from exc
         home_alt = route.home.altitude if math.isfinite(route.home.altitude) else \
             self.get_parameter('home_alt_amsl_m').value
         build_options = BuildOptions(
@@ -179,46 +201,65 @@ class BridgeNode(Node):
             home_alt_amsl_m=home_alt,
             takeoff_altitude_m=options.takeoff_altitude_m or None,
             fly_around=options.fly_around, orbit_radius_m=options.orbit_radius_m,
-            orbit_turns=options.orbit_turns or 1.0, return_home=returns_home(options),
+            orbit_turns=options.orbit_turns or 1.0,
+            return_home=limited or returns_home(options),
             land=options.land, land_at_last_target=options.land_at_last_target,
             firmware=self.get_parameter('firmware').value,
             min_altitude_m=self.get_parameter('min_altitude_m').value,
             max_altitude_m=self.get_parameter('max_altitude_m').value,
             max_items=self.get_parameter('max_items').value)
-        try:
-            route_latlon = path_to_latlon(route.path, home)
-        except PlanningError as exc:
-            raise BridgeError(BridgeCode.INVALID_INPUT, f'bad route: {exc.message}') from exc
-        mission = build_mission(home, route_latlon, list(route.target_pose_index),
-                                build_options)
         g = route.georef
         fence = geofence_from_bounds(g.nw_lat, g.nw_lon, g.se_lat, g.se_lon,
                                      self.get_parameter('fence_margin_m').value)
-        check_inside_fence(mission, fence)
-        return replace(mission, fence=(fence,))
+        missions = []
+        for k in range(len(sortie_ranges(route))):
+            poses, targets = sortie_path(route, k)
+            try:
+                route_latlon = path_to_latlon(Path(poses=poses), home)
+            except PlanningError as exc:
+                raise BridgeError(BridgeCode.INVALID_INPUT, f'bad route: {exc.message}') from exc
+            try:
+                mission = build_mission(home, route_latlon, targets, build_options)
+                check_inside_fence(mission, fence)
+            except BridgeError as exc:
+                if len(sortie_ranges(route)) == 1:
+                    raise
+                raise BridgeError(exc.code, f'sortie {k + 1}: {exc.message}') from exc
+            missions.append(replace(mission, fence=(fence,)))
+        return missions
 
-    def _write_files(self, route: Route, mission) -> tuple[str, str]:
+    def _write_files(self, route: Route, missions) -> list[tuple[str, str]]:
+        """(plan, waypoints) per sortie: mission.* for one flight, mission_K.* for several.
+        Other mission files in the folder (an earlier plan's sorties) are removed."""
         folder = resolve_output_dir(route.output_dir, self.get_parameter('output_roots').value,
                                     route.mission_id)
-        plan = os.path.join(folder, 'mission.plan')
-        waypoints = os.path.join(folder, 'mission.waypoints')
-        # Both written aside first, then renamed: the folder holds the old pair or the new one,
-        # never a new .plan beside an old .waypoints (a full disk fails the second write).
-        staged = [os.path.join(folder, f'.{os.path.basename(p)}.new') for p in (plan, waypoints)]
+        stems = ['mission'] if len(missions) == 1 else \
+            [f'mission_{k}' for k in range(1, len(missions) + 1)]
+        files = [(os.path.join(folder, f'{stem}.plan'), os.path.join(folder, f'{stem}.waypoints'))
+                 for stem in stems]
+        # All written aside first, then renamed: the folder holds the old files or the new ones,
+        # never a new .plan beside an old .waypoints (a full disk fails a later write).
+        staged = [os.path.join(folder, f'.{os.path.basename(p)}.new')
+                  for pair in files for p in pair]
         try:
             os.makedirs(folder, exist_ok=True)
-            write_plan(staged[0], mission, mission.fence[0] if mission.fence else None,
-                       firmware=self.get_parameter('firmware').value)
-            write_waypoints(staged[1], mission)
-            os.replace(staged[0], plan)
-            os.replace(staged[1], waypoints)
+            for mission, (plan, waypoints) in zip(missions, zip(staged[::2], staged[1::2])):
+                write_plan(plan, mission, mission.fence[0] if mission.fence else None,
+                           firmware=self.get_parameter('firmware').value)
+                write_waypoints(waypoints, mission)
+            for path, final in zip(staged, [p for pair in files for p in pair]):
+                os.replace(path, final)
+            written = {os.path.basename(p) for pair in files for p in pair}
+            for name in os.listdir(folder):
+                if _SORTIE_FILE_RE.fullmatch(name) and name not in written:
+                    os.unlink(os.path.join(folder, name))
         except OSError as exc:
             raise BridgeError(BridgeCode.FILE_ERROR, f'cannot write to {folder}: {exc}') from exc
         finally:
             for path in staged:
                 if os.path.exists(path):
                     os.unlink(path)
-        return plan, waypoints
+        return files
 
     def _on_route(self, route: Route) -> None:
         status = MissionStatus(mission_id=route.mission_id)
@@ -226,8 +267,8 @@ class BridgeNode(Node):
             self._publish(status, MissionStatus.STATE_FAILED, route.error)
             return
         try:
-            mission = self._build(route)
-            status.plan_file, status.waypoints_file = self._write_files(route, mission)
+            missions = self._build(route)
+            files = self._write_files(route, missions)
         except BridgeError as exc:
             self._publish(status, MissionStatus.STATE_FAILED, error(exc.code, exc.message))
             return
@@ -236,21 +277,25 @@ class BridgeNode(Node):
             self._publish(status, MissionStatus.STATE_FAILED,
                           error(ErrorCode.UNKNOWN, f'mission building failed: {exc!r}'))
             return
-        status.item_count = len(mission.items)
-        self._remember(route.mission_id, mission, status)
+        status.sortie_plan_files = [plan for plan, _ in files]
+        status.sortie_waypoints_files = [waypoints for _, waypoints in files]
+        status.sortie_item_counts = [len(m.items) for m in missions]
+        status = _sortie_status(status, 0)
+        self._remember(route.mission_id, missions, status)
         self._publish(status, MissionStatus.STATE_FILES_WRITTEN, error())
-        self.get_logger().info(f'mission {route.mission_id}: {len(mission.items)} items -> '
-                               f'{status.plan_file}')
+        self.get_logger().info(f'mission {route.mission_id}: {len(missions)} sortie(s), '
+                               f'{sum(status.sortie_item_counts)} items -> {status.plan_file}')
         if self.get_parameter('auto_upload').value:
             if Time.from_msg(route.header.stamp) < self._started:
                 self.get_logger().warning(
                     f'mission {route.mission_id}: not auto-uploaded: the route predates this '
                     'node (a latched or replayed one); use mission/upload to send it')
                 return
-            self._upload(route.mission_id, mission, status)
+            self._upload(route.mission_id, missions[0], status)
 
-    def _remember(self, mission_id: str, mission, status: MissionStatus) -> None:
-        self._missions[mission_id] = (mission, status)
+    def _remember(self, mission_id: str, missions, status: MissionStatus) -> None:
+        """A route's missions, one per sortie, and the status of its written files."""
+        self._missions[mission_id] = (missions, status)
         while len(self._missions) > _KEEP_MISSIONS:
             self._missions.popitem(last=False)
 
@@ -300,7 +345,7 @@ class BridgeNode(Node):
                 else:
                     status.waypoints_file = path
             else:
-                mission, status = self._mission_of(request.route)
+                mission, status = self._mission_of(request.route, request.sortie)
             response.item_count = len(mission.items)
             response.error = self._upload(status.mission_id, mission, status,
                                           request.timeout_s)
@@ -311,9 +356,10 @@ class BridgeNode(Node):
             response.error = error(ErrorCode.UNKNOWN, f'upload failed: {exc!r}')
         return response
 
-    def _mission_of(self, route: Route):
-        """The mission a route asks to upload, with the status of its written files when they
-        hold exactly this mission. A route without a path names one written before."""
+    def _mission_of(self, route: Route, sortie: int = 0):
+        """The mission of sortie `sortie` (1-based, 0: the first) a route asks to upload, with
+        the status of its written files when they hold exactly this mission. A route without a
+        path names one written before."""
         if route.error.code != ErrorCode.SUCCESS:
             raise BridgeError(BridgeCode.INVALID_MISSION, f'the route failed: {route.error.name}'
                               f' {route.error.message}')
@@ -323,11 +369,21 @@ class BridgeNode(Node):
                 raise BridgeError(BridgeCode.INVALID_MISSION,
                                   f'route {route.mission_id!r} has no path and no mission was '
                                   'written for it')
-            return written
-        mission = self._build(route)
-        if written is not None and same_mission(written[0], mission):
-            return written
-        return mission, MissionStatus(mission_id=route.mission_id, item_count=len(mission.items))
+            missions, status = written
+        else:
+            missions, status = self._build(route), None
+        index = max(int(sortie), 1) - 1
+        if index >= len(missions):
+            raise BridgeError(BridgeCode.INVALID_INPUT, f'sortie {sortie}: route '
+                              f'{route.mission_id!r} has sorties 1..{len(missions)}')
+        mission = missions[index]
+        if status is None and written is not None and len(written[0]) == len(missions) \
+                and same_mission(written[0][index], mission):
+            status = written[1]
+        if status is None:
+            return mission, MissionStatus(mission_id=route.mission_id,
+                                          item_count=len(mission.items), sortie=index + 1)
+        return mission, _sortie_status(status, index)
 
     def _command(self, name: str, run):
         if self._link is None:
@@ -421,8 +477,11 @@ class BridgeNode(Node):
                 err, original = original, None
             self._publish(MissionStatus(mission_id=last.mission_id, item_count=last.item_count,
                                         plan_file=last.plan_file,
-                                        waypoints_file=last.waypoints_file), last.state, err,
-                          hides=original)
+                                        waypoints_file=last.waypoints_file, sortie=last.sortie,
+                                        sortie_plan_files=last.sortie_plan_files,
+                                        sortie_waypoints_files=last.sortie_waypoints_files,
+                                        sortie_item_counts=last.sortie_item_counts),
+                          last.state, err, hides=original)
 
     def _on_home(self, lat: float, lon: float, alt_amsl_m: float) -> None:
         msg = HomePosition(latitude=lat, longitude=lon, altitude_amsl_m=alt_amsl_m)

@@ -138,6 +138,12 @@ def _plan_args(parser: argparse.ArgumentParser, example: bool) -> None:
                         'mission and verify it')
     parser.add_argument('--upload', action='store_true', help='upload and verify through the '
                         'running graph\'s own vehicle link')
+    parser.add_argument('--max-flight-km', type=float, metavar='KM', help='longest flight, '
+                        'km (legs as flown and orbits): the targets are split into sorties, '
+                        'each a complete flight from home (over the instruction\'s limit)')
+    parser.add_argument('--sortie', type=int, default=1, metavar='K', help='with --upload or '
+                        '--connection: the sortie to upload and verify (1, the first, by '
+                        'default)')
     parser.add_argument('--timeout', type=float, default=600.0, help='seconds for the whole plan')
     _add_graph_args(parser)
 

@@ -296,10 +296,13 @@ class MissionNode(Node):
                 return self._finish(run, result, name, answer.error)
             self._feedback(run, name, progress, _stage_message(key, answer))
         status = answers['status']
-        result.output_files = [f for f in (status.plan_file, status.waypoints_file) if f]
+        result.output_files = [f for pair in zip(status.sortie_plan_files,
+                                                 status.sortie_waypoints_files) for f in pair]
         if goal.upload:
-            self._feedback(run, 'upload', 0.9, 'uploading to the vehicle')
-            upload_error = self._upload_route(result.route)
+            sortie = max(goal.sortie, 1)
+            self._feedback(run, 'upload', 0.9, f'uploading sortie {sortie} of '
+                           f'{len(status.sortie_plan_files)} to the vehicle')
+            upload_error = self._upload_route(result.route, sortie)
             times['upload'] = time.monotonic() - stage_start
             if upload_error.code != ErrorCode.SUCCESS:
                 return self._finish(run, result, 'upload', upload_error)
@@ -319,14 +322,15 @@ class MissionNode(Node):
             has_home_alt=math.isfinite(home.alt_amsl_m),
             home_alt_amsl_m=home.alt_amsl_m if math.isfinite(home.alt_amsl_m) else 0.0,
             override_options=goal.override_options, options=goal.options,
-            output_dir=output_dir)
+            max_flight_m=goal.max_flight_m, output_dir=output_dir)
 
-    def _upload_route(self, route: Route) -> ErrorCode:
+    def _upload_route(self, route: Route, sortie: int) -> ErrorCode:
         timeout = self.get_parameter('upload_timeout_s').value
         if not self._upload.wait_for_service(timeout_sec=5.0):
             return error(ErrorCode.NOT_READY, 'the bridge serves no mission/upload')
         done = threading.Event()
-        future = self._upload.call_async(UploadMission.Request(route=route, timeout_s=timeout))
+        future = self._upload.call_async(UploadMission.Request(route=route, sortie=sortie,
+                                                               timeout_s=timeout))
         future.add_done_callback(lambda _f: done.set())
         # The bridge cancels the transfer at `timeout` itself; the readback follows, and takes
         # about as long again. Past that the bridge is not answering at all.

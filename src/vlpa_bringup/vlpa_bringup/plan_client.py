@@ -1,4 +1,5 @@
 """`vlpa plan`: send one PlanMission goal, show its stages, exit non-zero on failure."""
+import math
 import os
 import tempfile
 import time
@@ -76,6 +77,19 @@ def build_goal(args) -> PlanMission.Goal:
         if len(values) == 3:
             goal.has_home_alt, goal.home_alt_amsl_m = True, values[2]
     return goal
+
+
+def set_sorties(goal: PlanMission.Goal, args) -> None:
+    """--max-flight-km and --sortie into the goal."""
+    if args.max_flight_km is not None:
+        if not (math.isfinite(args.max_flight_km) and args.max_flight_km > 0):
+            raise SystemExit(f'vlpa plan: INVALID_INPUT ({ErrorCode.INVALID_INPUT}): '
+                             f'--max-flight-km must be > 0, got {args.max_flight_km}')
+        goal.max_flight_m = 1000.0 * args.max_flight_km
+    if args.sortie < 1:
+        raise SystemExit(f'vlpa plan: INVALID_INPUT ({ErrorCode.INVALID_INPUT}): --sortie counts '
+                         f'from 1, got {args.sortie}')
+    goal.sortie = args.sortie
 
 
 def _params_overlay(args) -> str | None:
@@ -217,6 +231,10 @@ def _report(result) -> int:
     route = result.route
     print(f'vlpa plan: mission {result.mission_id}: {len(route.order)} targets, '
           f'{route.length_m / 1000.0:.3f} km ({"closed" if route.closed else "open"})')
+    if len(route.sortie_starts) > 1:
+        print(f'  {len(route.sortie_starts)} sorties of at most '
+              f'{route.options.max_flight_m / 1000.0:g} km: ' + ', '.join(
+                  f'{length / 1000.0:.3f} km' for length in route.sortie_lengths_m))
     for warning in route.warnings:
         print(f'  warning: {warning}')
     for path in result.output_files:
@@ -226,6 +244,7 @@ def _report(result) -> int:
 
 def run_plan(args, stop) -> int:
     goal = build_goal(args)
+    set_sorties(goal, args)
     os.makedirs(goal.output_dir, exist_ok=True)
     own = ', '.join(flag for flag, value in (('--record', args.record),
                                              ('--backend', args.backend),

@@ -4,11 +4,13 @@ import math
 
 import cv2
 import numpy as np
+from nav_msgs.msg import Path
 from vlpa_bridge.qgc_files import atomic_write
 from vlpa_perception.errors import PerceptionError
 from vlpa_perception.raster import read_image
 from vlpa_perception.ros_image import image_from_msg
-from vlpa_planning.conversions import georef_from_msg, path_to_pixels, region_of
+from vlpa_planning.conversions import (georef_from_msg, path_to_pixels, region_of, sortie_path,
+                                       sortie_ranges)
 
 SCALE = 2  # the picture is drawn at twice the tile's size, so labels stay readable
 _HOME = (60, 200, 60)
@@ -16,6 +18,9 @@ _TARGET = (0, 215, 255)
 _OBSTACLE = (60, 60, 230)
 _ORDERED = (200, 200, 200)
 _REFINED = (255, 80, 230)
+# Sortie k's path (BGR), cycling: the first is the single flight's colour.
+_SORTIES = (_REFINED, (255, 200, 0), (0, 140, 255), (80, 220, 80), (255, 90, 60),
+            (0, 230, 230), (180, 120, 255), (40, 40, 255))
 _FONT = cv2.FONT_HERSHEY_SIMPLEX
 _ROW = 24
 
@@ -48,21 +53,26 @@ def _scale_bar(metres_per_px: float, tile_width_px: int) -> tuple[str, int]:
     return f'{bar_m:.0f} m', int(round(bar_m / metres_per_px * SCALE))
 
 
-def _legend_rows(fly_around: bool):
-    rows = [(_REFINED, 3, 'flight path (A*)'), (_ORDERED, 1, 'TSP order (straight)'),
-            (_OBSTACLE, 2, 'obstacle'), (_TARGET, -1, 'target, visit order')]
+def _legend_rows(fly_around: bool, sortie_lengths_m=()):
+    if len(sortie_lengths_m) > 1:
+        rows = [(_SORTIES[k % len(_SORTIES)], 3, f'sortie {k + 1}: {length / 1000.0:.3f} km')
+                for k, length in enumerate(sortie_lengths_m)]
+    else:
+        rows = [(_REFINED, 3, 'flight path (A*)')]
+    rows += [(_ORDERED, 1, 'TSP order (straight)'), (_OBSTACLE, 2, 'obstacle'),
+             (_TARGET, -1, 'target, visit order')]
     if fly_around:
         rows.append((_TARGET, 1, 'orbit'))
     return rows
 
 
 def _band_below(width: int, metres_per_px: float, tile_width_px: int,
-                fly_around: bool) -> np.ndarray:
+                fly_around: bool, sortie_lengths_m=()) -> np.ndarray:
     """The strip under the tile: scale bar, then the legend, wrapped to the width."""
     bar_text, bar_px = _scale_bar(metres_per_px, tile_width_px)
     places, line = [], 0
     x = 20 + bar_px + 8 + cv2.getTextSize(bar_text, _FONT, 0.55, 1)[0][0] + 30
-    for color, thickness, text in _legend_rows(fly_around):
+    for color, thickness, text in _legend_rows(fly_around, sortie_lengths_m):
         item = 40 + cv2.getTextSize(text, _FONT, 0.5, 1)[0][0] + 24
         if x + item > width and x > 20:
             x, line = 20, line + 1
@@ -84,8 +94,9 @@ def _band_below(width: int, metres_per_px: float, tile_width_px: int,
 
 
 def draw_route(tile_bgr: np.ndarray, scene, ordered, refined) -> np.ndarray:
-    """The tile with obstacles, the TSP order, the A* path, home and numbered targets; the
-    title above it and the scale bar and legend below, so they hide nothing."""
+    """The tile with obstacles, the TSP order, the A* path (each sortie in its own colour),
+    home and numbered targets; the title above it and the scale bar and legend below, so they
+    hide nothing."""
     georef = georef_from_msg(refined.georef)
     home = (refined.home.latitude, refined.home.longitude)
     img = cv2.resize(tile_bgr, None, fx=SCALE, fy=SCALE, interpolation=cv2.INTER_CUBIC)
@@ -100,8 +111,10 @@ def draw_route(tile_bgr: np.ndarray, scene, ordered, refined) -> np.ndarray:
             cv2.drawMarker(img, _pt(obstacle.x, obstacle.y), _OBSTACLE, cv2.MARKER_TILTED_CROSS,
                            18, 3)
     img = cv2.addWeighted(shade, 0.35, img, 0.65, 0)
-    for route, color, width in ((ordered, _ORDERED, 1), (refined, _REFINED, 3)):
-        pixels = path_to_pixels(route.path, georef, home)
+    flights = [Path(poses=sortie_path(refined, k)[0]) for k in range(len(sortie_ranges(refined)))]
+    for path, color, width in [(ordered.path, _ORDERED, 1)] + [
+            (flight, _SORTIES[k % len(_SORTIES)], 3) for k, flight in enumerate(flights)]:
+        pixels = path_to_pixels(path, georef, home)
         if len(pixels) >= 2:
             cv2.polylines(img, [np.array([_pt(x, y) for x, y in pixels], np.int32)], False,
                           color, width, cv2.LINE_AA)
@@ -122,13 +135,15 @@ def draw_route(tile_bgr: np.ndarray, scene, ordered, refined) -> np.ndarray:
         cv2.circle(img, centre, 9, (0, 0, 0), 1, cv2.LINE_AA)
         _label(img, str(rank), (centre[0] + 10, centre[1] - 8), 0.5)
     kind = 'closed tour' if refined.closed else 'open path'
+    if len(flights) > 1:
+        kind = f'{len(flights)} sorties of at most {refined.options.max_flight_m / 1000.0:g} km'
     title = (f'{_count(len(refined.order), "target")}, '
              f'{_count(len(scene.obstacles), "obstacle")}, '
              f'{refined.length_m / 1000.0:.3f} km ({kind})')
     top = np.zeros((_ROW + 16, img.shape[1], 3), np.uint8)
     _label(top, title, (10, 27), 0.7)
     below = _band_below(img.shape[1], metres_per_px, tile_bgr.shape[1],
-                        refined.options.fly_around)
+                        refined.options.fly_around, refined.sortie_lengths_m)
     return np.vstack([top, img, below])
 
 
@@ -144,8 +159,22 @@ def write_route_picture(path: str, goal, scene, ordered, refined) -> None:
     atomic_write(path, png.tobytes())
 
 
+def _sorties(refined, status) -> list[dict]:
+    """Per sortie: its files, flight length (legs and orbits), items and targets (indices into
+    the route's targets, in visiting order)."""
+    return [{'index': k + 1,
+             'files': {'plan': status.sortie_plan_files[k],
+                       'waypoints': status.sortie_waypoints_files[k]},
+             'length_m': refined.sortie_lengths_m[k],
+             'mission_items': status.sortie_item_counts[k],
+             'targets': [int(t) for t in refined.order[first:end]]}
+            for k, (first, end) in enumerate(sortie_ranges(refined))]
+
+
 def summary(scene, refined, status, times: dict, warnings: list[str]) -> dict:
-    """Counts, lengths, times per stage and warnings of one planned mission."""
+    """Counts, lengths, times per stage and warnings of one planned mission. `sorties`: one
+    entry per flight (one for a mission without a flight limit); the top-level files and item
+    count are the first sortie's."""
     return {
         'mission_id': refined.mission_id,
         'instruction': scene.instruction,
@@ -158,6 +187,8 @@ def summary(scene, refined, status, times: dict, warnings: list[str]) -> dict:
         'leg_lengths_m': list(refined.leg_lengths_m),
         'mission_items': status.item_count,
         'files': {'plan': status.plan_file, 'waypoints': status.waypoints_file},
+        'max_flight_m': refined.options.max_flight_m or None,
+        'sorties': _sorties(refined, status),
         'stage_times_s': {k: round(v, 4) for k, v in times.items()},
         'warnings': warnings,
     }

@@ -1,0 +1,64 @@
+"""Sorties through the whole graph over real DDS: an instruction with a flight limit gives one
+complete file pair per sortie, each within the limit as read back independently, summary.json
+lists them, and a limit no flight can keep names the target."""
+import json
+
+import pytest
+from vlpa_interfaces.msg import ErrorCode
+
+from graph_helpers import goal_for, plan, running_graph
+from sortie_readback import flight_length_m
+
+LIMIT_M = 3000.0
+INSTRUCTION = ('Fly around each building at a height of 60 m, return to home and land. '
+               'Avoid lakes. Each flight at most 3 km.')
+
+
+@pytest.fixture(scope='module')
+def graph(tmp_path_factory):
+    with running_graph(tmp_path_factory.mktemp('sorties')) as running:
+        yield running
+
+
+def test_a_flight_limit_gives_complete_sortie_files_within_it(graph, tmp_path):
+    _ns, node, _up, _log = graph
+    result, _feedback = plan(node, goal_for(tmp_path, INSTRUCTION))
+    assert result.error.code == ErrorCode.SUCCESS, f'{result.failed_stage}: {result.error}'
+    route = result.route
+    assert route.options.max_flight_m == LIMIT_M and route.closed
+    count = len(route.sortie_starts)
+    assert count >= 2 and len(route.sortie_lengths_m) == count
+    out = tmp_path / 'out'
+    assert not (out / 'mission.plan').exists()
+    summary = json.loads((out / 'summary.json').read_text())
+    assert summary['max_flight_m'] == LIMIT_M
+    assert [s['index'] for s in summary['sorties']] == list(range(1, count + 1))
+    assert summary['files'] == summary['sorties'][0]['files']
+    visited = []
+    for k, sortie in enumerate(summary['sorties'], start=1):
+        files = sortie['files']
+        assert files == {'plan': str(out / f'mission_{k}.plan'),
+                         'waypoints': str(out / f'mission_{k}.waypoints')}
+        plan_items = json.loads((out / f'mission_{k}.plan').read_text())['mission']['items']
+        flown, centres, items = flight_length_m(files['waypoints'])
+        assert len(plan_items) == len(items) == sortie['mission_items']
+        assert flown <= LIMIT_M + 0.01  # 1e-8 degree rounding in the file
+        assert flown == pytest.approx(sortie['length_m'], abs=0.01)
+        assert len(centres) == len(sortie['targets'])  # every target orbited
+        visited += sortie['targets']
+    assert sorted(visited) == list(range(summary['targets_found']))
+    assert visited == list(route.order)
+    assert sorted(str(p) for p in result.output_files) == sorted(
+        [str(out / f'mission_{k}.{ext}') for k in range(1, count + 1)
+         for ext in ('plan', 'waypoints')] + [str(out / 'route.png'), str(out / 'summary.json')])
+
+
+def test_a_goal_limit_no_flight_can_keep_names_the_target(graph, tmp_path):
+    _ns, node, _up, _log = graph
+    goal = goal_for(tmp_path, INSTRUCTION)
+    goal.max_flight_m = 50.0  # over the instruction's 3 km
+    result, _feedback = plan(node, goal)
+    assert result.error.code == ErrorCode.NO_VALID_PATH and result.failed_stage == 'ordering'
+    assert 'no flight of at most 50.0 reaches and returns from target 0 (' in \
+        result.error.message
+    assert not (tmp_path / 'out' / 'summary.json').exists()
