@@ -136,6 +136,26 @@ def test_plan_upload_and_verify_on_the_vehicle(graph, vehicle, tmp_path):
     assert (out / 'route.png').stat().st_size > 100_000
 
 
+def test_a_flight_limit_plans_sorties_and_uploads_the_one_asked_for(graph, vehicle, tmp_path):
+    namespace, _folder, log = graph
+    run = plan(namespace, tmp_path / 'out', EXAMPLE['instruction'], TILE, '--max-flight-km',
+               '2.5', '--upload', '--sortie', '2')
+    assert run.returncode == 0, run.stdout + run.stderr + log.read_text()
+    assert 'sorties of at most 2.5 km' in run.stdout
+    out = tmp_path / 'out'
+    summary = json.loads((out / 'summary.json').read_text())
+    assert len(summary['sorties']) >= 2 and summary['max_flight_m'] == 2500.0
+    assert all(s['length_m'] <= 2500.0 for s in summary['sorties'])
+    plans = [json.loads((out / f'mission_{k}.plan').read_text())['mission']['items']
+             for k in (1, 2)]
+    assert plans[0] != plans[1]
+    flight = [i for i in vehicle.mission() if i.seq > 0]  # ArduPilot: seq 0 is home
+    assert [i.command for i in flight] == [it['command'] for it in plans[1]]
+    assert [(i.x, i.y) for i in flight] == \
+        [(round((it['params'][4] or 0.0) * 1e7), round((it['params'][5] or 0.0) * 1e7))
+         for it in plans[1]]
+
+
 def test_options_for_a_graph_of_its_own_are_refused_on_a_running_graph(graph, vehicle,
                                                                        tmp_path):
     namespace, _folder, _log = graph
