@@ -12,9 +12,10 @@ from vlpa_bridge.builder import MissionOptions as BuildOptions
 from vlpa_bridge.builder import build_mission
 from vlpa_bridge.qgc_files import write_waypoints
 from vlpa_planning import planner
-from vlpa_planning.errors import PlanningCode
-from vlpa_planning.conversions import (fill_route_geometry, path_to_latlon, pixel_path_length_m,
-                                       sortie_path, sortie_ranges, visit_length)
+from vlpa_planning.errors import PlanningCode, PlanningError
+from vlpa_planning.conversions import (fill_route_geometry, flight_limit, path_to_latlon,
+                                       pixel_path_length_m, sortie_path, sortie_ranges,
+                                       visit_length)
 from vlpa_planning.geo import GeoReference
 from vlpa_planning.sorties import orbit_length
 
@@ -64,3 +65,15 @@ def test_every_sortie_file_is_a_flight_within_the_limit(tmp_path, fly_around, li
             assert any(math.dist(t, s) < 1e-7 for s in stops)
             visited.append(i)
     assert sorted(visited) == list(range(len(targets)))
+
+
+def test_flight_limit_of_the_options():
+    assert flight_limit(MissionOptions()) == 0.0
+    assert flight_limit(MissionOptions(max_flight_m=12000.0)) == 12000.0
+    for bad in (MissionOptions(max_flight_m=-1.0), MissionOptions(max_flight_m=math.inf),
+                MissionOptions(max_flight_m=500.0, land=True, land_at_last_target=True)):
+        with pytest.raises(PlanningError) as info:
+            flight_limit(bad)
+        assert info.value.code == PlanningCode.INVALID_INPUT
+    assert visit_length(MissionOptions(fly_around=True, orbit_radius_m=10.0)) == \
+        pytest.approx(2 * math.pi * 10.0)  # orbit_turns 0: one turn, as the bridge flies it

@@ -99,3 +99,23 @@ def test_bad_sortie_arguments():
         assert info.value.code == PlanningCode.INVALID_INPUT
     assert planner.order_sorties(HOME, [], grid, 1e4).code == PlanningCode.NO_VIAPOINTS_GIVEN
     assert np.isfinite(planner.order_sorties(HOME, targets, grid, 1e6).total_length)
+
+
+def test_sorties_on_estimated_distances_are_corrected_to_the_limit(monkeypatch):
+    """Beyond DENSE_MAX_WORK most distances are straight lower bounds: the chosen legs are
+    searched exactly, and refinement keeps every flight within the limit as flown."""
+    monkeypatch.setattr(planner, 'DENSE_MAX_WORK', 0)
+    grid = _lake_grid()
+    targets = _targets(8, 40)
+    limit = 2000.0
+    order = planner.order_sorties(HOME, targets, grid, limit, neighbours=3)
+    assert order.code == PlanningCode.SUCCESS, order.message
+    assert sorted(order.order) == list(range(40)) and len(order.sortie_starts) > 1
+    visiting = [order.targets_px[i] for i in order.order]
+    refined = planner.refine_sorties(HOME, visiting, order.sortie_starts, grid, limit,
+                                     target_ids=order.order)
+    assert refined.code == PlanningCode.SUCCESS, refined.message
+    assert order.total_length == pytest.approx(refined.total_length, rel=0.02)
+    for flight, length in zip(_flights(refined, 40), refined.sortie_lengths):
+        assert sum(_flown(grid, leg) for leg in flight) == pytest.approx(length)
+        assert length <= limit
