@@ -3,9 +3,10 @@
 Subscribes `route/refined`; for each mission writes `mission.plan` and `mission.waypoints` (a
 route of several sorties: `mission_1.plan`, `mission_1.waypoints`, `mission_2.plan`, ..., each a
 complete flight from take-off to RTL or landing at home) and publishes `mission/status`
-(latched). Uploading, clearing and starting are explicit services
-(`mission/upload`, `mission/clear`, `mission/start`); only the `auto_upload` parameter makes a
-refined route go to the vehicle by itself, and nothing ever starts a mission implicitly.
+(latched). Uploading, clearing and starting are explicit services (`mission/upload`, with the
+sortie to upload, `mission/clear`, `mission/start`); only the `auto_upload` parameter makes a
+refined route (its first sortie) go to the vehicle by itself, and nothing ever starts a mission
+implicitly.
 
 `mission/progress` and `mission/start` number items as the rows of `mission.waypoints` (home
 row 0, the first flight item 1), whatever the firmware's own sequence numbers are.
@@ -52,7 +53,8 @@ _PARAMS = (
     ('output_roots', default_roots(), 'Folders mission files may be written under (real '
      'paths); a relative output_dir resolves under the first, a route without one gets '
      '<first root>/<mission_id>. Default: vlpa_out in the start directory, and the temp dir'),
-    ('auto_upload', False, 'Upload every refined route to the vehicle as it arrives'),
+    ('auto_upload', False, 'Upload every refined route to the vehicle as it arrives (of several '
+     'sorties, the first)'),
     ('firmware', 'ardupilot', 'ardupilot (home is seq 0) or px4 (items from seq 0)'),
     ('home_alt_amsl_m', math.nan, 'Home altitude above mean sea level, m, used by AMSL '
      "missions whose route's home has no altitude; NaN (default): unknown, AMSL missions "
