@@ -2,6 +2,7 @@
 complete file pair per sortie, each within the limit as read back independently, summary.json
 lists them, and a limit no flight can keep names the target."""
 import json
+import math
 
 import pytest
 from vlpa_interfaces.msg import ErrorCode
@@ -62,3 +63,24 @@ def test_a_goal_limit_no_flight_can_keep_names_the_target(graph, tmp_path):
     assert 'no flight of at most 50.0 reaches and returns from target 0 (' in \
         result.error.message
     assert not (tmp_path / 'out' / 'summary.json').exists()
+
+
+def test_without_a_limit_one_flight_as_before_and_a_list_of_one(graph, tmp_path):
+    _ns, node, _up, _log = graph
+    result, _feedback = plan(node, goal_for(tmp_path, INSTRUCTION.replace(
+        ' Each flight at most 3 km.', '')))
+    assert result.error.code == ErrorCode.SUCCESS, f'{result.failed_stage}: {result.error}'
+    route = result.route
+    assert list(route.sortie_starts) == [0] and list(route.sortie_pose_starts) == [0]
+    out = tmp_path / 'out'
+    summary = json.loads((out / 'summary.json').read_text())
+    assert summary['max_flight_m'] is None
+    files = {'plan': str(out / 'mission.plan'), 'waypoints': str(out / 'mission.waypoints')}
+    assert summary['files'] == files
+    [sortie] = summary['sorties']
+    assert sortie['files'] == files and sortie['targets'] == list(route.order)
+    flown, centres, _items = flight_length_m(files['waypoints'])
+    assert len(centres) == len(route.order)
+    assert flown == pytest.approx(sortie['length_m'], abs=0.01)
+    assert sortie['length_m'] == pytest.approx(summary['length_m'] + len(centres) * 2 * math.pi
+                                               * route.options.orbit_radius_m)
