@@ -57,6 +57,13 @@ def run_once(args, loss: float, mission, seed: int):
     return result, result.ok and not right, elapsed
 
 
+def lawnmower_mission(rows: int, per_row: int):
+    """A fly-around mission over a lawnmower route of rows x per_row points."""
+    route = lawnmower_route(rows, per_row)
+    return build_mission(HOME, route, list(range(5, len(route) - 1, 10)),
+                         MissionOptions(home_alt_amsl_m=259.26, fly_around=True))
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--mode', choices=('upload', 'readback'), default='upload')
@@ -71,9 +78,7 @@ def main():
     parser.add_argument('--retries', type=int, default=5)
     parser.add_argument('--verbose', action='store_true', help='one line per seed')
     args = parser.parse_args()
-    route = lawnmower_route(args.rows, args.per_row)
-    mission = build_mission(HOME, route, list(range(5, len(route) - 1, 10)),
-                            MissionOptions(home_alt_amsl_m=259.26, fly_around=True))
+    mission = lawnmower_mission(args.rows, args.per_row)
     print(f'{args.mode} of {len(to_wire(mission))} items, duplicate {args.duplicate}, reorder '
           f'{args.reorder}, item timeout {args.item_timeout} s, retries {args.retries}, '
           f'{args.seeds} seeds per loss level')

@@ -80,16 +80,21 @@ def call(node, client, request, timeout=30.0):
     return future.result()
 
 
-def plan(node, goal, timeout=120.0):
-    """The goal through the CLI's own client code (it survives a lost acceptance)."""
+def plan(node, goal, timeout=120.0, also=None):
+    """The goal through the CLI's own client code (it survives a lost acceptance): its result
+    and feedback; `also` is called with each feedback as it comes."""
     client = ActionClient(node, PlanMission, 'plan_mission')
     assert client.wait_for_server(timeout_sec=30.0)
     feedback = []
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     try:
+        def on_feedback(msg):
+            feedback.append(msg.feedback)
+            if also is not None:
+                also(msg.feedback)
         result = send_goal(SimpleNamespace(executor=executor), client, goal, threading.Event(),
-                           timeout, on_feedback=lambda m: feedback.append(m.feedback))
+                           timeout, on_feedback=on_feedback)
     finally:
         executor.remove_node(node)
         client.destroy()

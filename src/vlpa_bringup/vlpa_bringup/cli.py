@@ -7,12 +7,13 @@
     vlpa replay BAG [--topics TOPIC ...] [--namespace NS] [--rate R]
     vlpa upload FILE.plan|FILE.waypoints --connection URL
     vlpa watch [--namespace NS] [--count N] [--timeout S]
-    vlpa bench planning|perception|paper|soak|area [...]
+    vlpa bench planning|perception|paper|soak|area|faults|link_faults [...]
 """
 import argparse
 import importlib
 import logging
 import os
+import runpy
 import signal
 import sys
 import threading
@@ -111,11 +112,22 @@ def cmd_watch(args) -> int:
 
 
 def cmd_bench(args) -> int:
+    """A packaged benchmark, or one of the checkout's benchmarks/ (they drive the test suite's
+    vehicle and graph helpers, so only a checkout has them)."""
     try:
         module = importlib.import_module(f'vlpa_bringup.bench.{args.name}')
     except ModuleNotFoundError:
-        print(f'vlpa bench: no benchmark "{args.name}" (planning, perception, paper, soak, area)',
-              file=sys.stderr)
+        script = os.path.join(os.environ.get('VLPA_CHECKOUT', ''), 'benchmarks',
+                              f'{args.name}.py')
+        if os.environ.get('VLPA_CHECKOUT') and os.path.isfile(script):
+            sys.argv = [script] + args.rest
+            try:
+                runpy.run_path(script, run_name='__main__')
+            except SystemExit as exit_:
+                return exit_.code or 0
+            return 0
+        print(f'vlpa bench: no benchmark "{args.name}" (planning, perception, paper, soak, '
+              'area; from a checkout also faults, link_faults)', file=sys.stderr)
         return 2
     return module.main(args.rest) or 0
 
