@@ -5,9 +5,13 @@ import json
 import math
 
 import pytest
+import rclpy
+from nav_msgs.msg import Path
 from vlpa_interfaces.msg import ErrorCode
 
 from graph_helpers import goal_for, plan, running_graph
+from vlpa_planning.conversions import sortie_path
+from vlpa_planning.ros_common import LATCHED
 from sortie_readback import flight_length_m
 
 LIMIT_M = 3000.0
@@ -49,6 +53,17 @@ def test_a_flight_limit_gives_complete_sortie_files_within_it(graph, tmp_path):
         visited += sortie['targets']
     assert sorted(visited) == list(range(summary['targets_found']))
     assert visited == list(route.order)
+    # the path topic (latched) shows the first sortie, home to home
+    paths = []
+    subscription = node.create_subscription(Path, 'path', paths.append, LATCHED)
+    for _ in range(100):
+        if paths:
+            break
+        rclpy.spin_once(node, timeout_sec=0.1)
+    node.destroy_subscription(subscription)
+    first = [(p.pose.position.x, p.pose.position.y) for p in sortie_path(route, 0)[0]]
+    assert paths and [(p.pose.position.x, p.pose.position.y) for p in paths[-1].poses] == first
+    assert first[0] == first[-1] and len(first) < len(route.path.poses)
     assert sorted(str(p) for p in result.output_files) == sorted(
         [str(out / f'mission_{k}.{ext}') for k in range(1, count + 1)
          for ext in ('plan', 'waypoints')] + [str(out / 'route.png'), str(out / 'summary.json')])

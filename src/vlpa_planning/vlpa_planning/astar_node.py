@@ -1,5 +1,6 @@
-"""The A* node: `route/ordered` -> `route/refined`, `path`, `grid` and `markers` (RViz; all
-latched), and `plan_path` (nav_msgs/srv/GetPlan) for one leg on the latest mission's grid.
+"""The A* node: `route/ordered` -> `route/refined`, `path` (the first sortie's: the whole route
+for one flight), `grid` and `markers` (RViz; all latched), and `plan_path`
+(nav_msgs/srv/GetPlan) for one leg on the latest mission's grid.
 
 Every leg of the ordered route is replaced by an 8-connected A* path, shortened by line of sight,
 on the obstacle grid (vlpa_planning.planner). A leg that cannot be planned fails the route with
@@ -19,7 +20,8 @@ from vlpa_interfaces.msg import ErrorCode, Route
 
 from vlpa_planning.conversions import (MAP_FRAME, error, fill_route_geometry, flight_limit,
                                        georef_from_msg, path_from_pixels, path_to_pixels,
-                                       pixel_path_length_m, route_from, visit_length)
+                                       pixel_path_length_m, route_from, sortie_path,
+                                       visit_length)
 from vlpa_planning.errors import PlanningError
 from vlpa_planning.markers import route_markers
 from vlpa_planning.planner import (orbit_conflicts, plan_leg, refine_route, refine_sorties,
@@ -121,7 +123,8 @@ class AstarNode(Node):
             return
         grid, georef, home_px = planned
         self._latest = (route, grid, georef)
-        self._path_pub.publish(route.path)
+        first = Path(header=route.path.header, poses=sortie_path(route, 0)[0])
+        self._path_pub.publish(first)
         self._grid_pub.publish(occupancy_msg(grid, home_px, route.header.stamp))
         self._markers_pub.publish(route_markers(route, georef,
                                                 self.get_parameter('obstacle_radius_px').value,
