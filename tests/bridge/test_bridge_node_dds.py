@@ -208,11 +208,27 @@ def ros():
     rclpy.shutdown()
 
 
-@pytest.fixture(scope='module')
-def px4(ros, tmp_path_factory):
-    bridge = Bridge(tmp_path_factory.mktemp('px4'), firmware='px4')
+@pytest.fixture
+def px4(ros, tmp_path):
+    """A fresh PX4-convention bridge and MAVSDK vehicle per test: no test depends on
+    another's uploads or parameters, in any order."""
+    bridge = Bridge(tmp_path, firmware='px4')
     yield bridge
     bridge.close()
+
+
+def write_tour(bridge: Bridge) -> MissionStatus:
+    """Publish the route 'tour' and return its FILES_WRITTEN status."""
+    bridge.route_pub.publish(make_route('tour'))
+    return bridge.status('tour', MissionStatus.STATE_FILES_WRITTEN)
+
+
+def upload_tour(bridge: Bridge) -> MissionStatus:
+    """Write and upload the route 'tour'; its UPLOADED status."""
+    write_tour(bridge)
+    response = bridge.call('upload', UploadMission.Request(route=make_route('tour')))
+    assert response.error.code == ErrorCode.SUCCESS, response.error.message
+    return bridge.status('tour', MissionStatus.STATE_UPLOADED)
 
 
 def same_float32(ours: float, theirs: float) -> bool:
@@ -302,6 +318,7 @@ def test_start_before_any_upload_is_not_ready(px4):
 
 
 def test_upload_service_delivers_exactly_the_files_items(px4):
+    write_tour(px4)
     response = px4.call('upload', UploadMission.Request(route=make_route('tour')))
     assert response.error.code == ErrorCode.SUCCESS, response.error.message
     assert 'readback verified' in response.error.message
@@ -315,6 +332,7 @@ def test_upload_service_delivers_exactly_the_files_items(px4):
 
 
 def test_start_reports_each_step_and_a_parameter_skips_mission_start(px4):
+    upload_tour(px4)
     too_far = px4.call('start', StartMission.Request(first_item=10_000))
     assert too_far.error.code == ErrorCode.INVALID_INPUT, too_far.error.message
 
@@ -398,7 +416,7 @@ def mission_lines_m(waypoints_file: str) -> list[float]:
 def test_progress_shows_every_reached_row_and_target_in_order(px4):
     """Stepped through on the vehicle: every row in order; the route's targets done in its
     visiting order; flown + remaining is the mission's length measured from its file."""
-    status = px4.status('tour', MissionStatus.STATE_UPLOADED)
+    status = upload_tour(px4)
     count = status.item_count
     progress = step_through(px4, 'tour')
     assert reached_rows(progress) == list(range(1, count + 1))
@@ -469,6 +487,7 @@ def test_without_gps_raw_int_a_fix_has_no_altitude_rather_than_one_above_sea_lev
 
 
 def test_failed_and_too_high_routes_fail_with_their_code_and_the_node_keeps_serving(px4):
+    tour = read_waypoints(upload_tour(px4).waypoints_file)
     px4.route_pub.publish(make_route('unreachable', code=ErrorCode.NO_VALID_PATH,
                                      message='leg [1] has no path'))
     failed = px4.status('unreachable', MissionStatus.STATE_FAILED)
@@ -486,7 +505,6 @@ def test_failed_and_too_high_routes_fail_with_their_code_and_the_node_keeps_serv
     refused = px4.call('upload', UploadMission.Request(route=make_route(
         'unreachable', code=ErrorCode.NO_VALID_PATH)))
     assert refused.error.code == ErrorCode.INVALID_MISSION
-    tour = read_waypoints(px4.status('tour', MissionStatus.STATE_ACTIVE).waypoints_file)
     high_file = px4.output_root / 'high.waypoints'
     write_waypoints(high_file, replace(tour, items=tuple(replace(i, alt=150.0)
                                                          for i in tour.items)))
@@ -570,7 +588,8 @@ def test_a_full_disk_fails_with_file_error_and_keeps_the_previous_files(ros, tmp
 
 
 def test_upload_of_a_waypoints_file(px4):
-    written = px4.status('after_errors', MissionStatus.STATE_FILES_WRITTEN)
+    px4.route_pub.publish(make_route('written'))
+    written = px4.status('written', MissionStatus.STATE_FILES_WRITTEN)
     response = px4.call('upload', UploadMission.Request(file=written.waypoints_file))
     assert response.error.code == ErrorCode.SUCCESS, response.error.message
     status = px4.status(written.waypoints_file, MissionStatus.STATE_UPLOADED)
@@ -586,7 +605,7 @@ def test_upload_of_a_waypoints_file(px4):
 
 
 def test_clear_then_start_is_not_ready(px4):
-    uploaded = px4.statuses[-1].mission_id
+    uploaded = upload_tour(px4).mission_id
     response = px4.call('clear', ClearMission.Request())
     assert response.error.code == ErrorCode.SUCCESS, response.error.message
     px4.vehicle.wait_for('clear')
@@ -621,17 +640,12 @@ def test_vehicle_killed_is_link_lost_within_the_timeout_and_recovers(px4):
     assert back.error.code == ErrorCode.SUCCESS, 'LINK_LOST must go with the link'
 
     px4.vehicle.kill()
-    try:
-        wait_link(px4, False, LINK_TIMEOUT_S + 2.0)
-        upload = px4.call('upload', UploadMission.Request(route=make_route('tour')))
-        assert upload.error.code == ErrorCode.LINK_LOST
-        assert px4.status('tour', MissionStatus.STATE_FAILED).error.code == ErrorCode.LINK_LOST
-        assert px4.call('clear', ClearMission.Request()).error.code == ErrorCode.LINK_LOST
-        assert px4.call('start', StartMission.Request()).error.code == ErrorCode.NOT_READY
-    finally:
-        # the module's other tests need a vehicle, whatever order they run in
-        px4.vehicle = Vehicle(px4.vehicle.port)
-        wait_link(px4, True, TIMEOUT_S)
+    wait_link(px4, False, LINK_TIMEOUT_S + 2.0)
+    upload = px4.call('upload', UploadMission.Request(route=make_route('tour')))
+    assert upload.error.code == ErrorCode.LINK_LOST
+    assert px4.status('tour', MissionStatus.STATE_FAILED).error.code == ErrorCode.LINK_LOST
+    assert px4.call('clear', ClearMission.Request()).error.code == ErrorCode.LINK_LOST
+    assert px4.call('start', StartMission.Request()).error.code == ErrorCode.NOT_READY
 
 
 def test_after_link_loss_the_mission_is_read_back_and_never_overwritten(ros, tmp_path):

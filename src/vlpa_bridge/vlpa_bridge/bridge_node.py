@@ -163,7 +163,9 @@ class BridgeNode(Node):
         self._fix_pub = self.create_publisher(NavSatFix, 'vehicle/fix', qos_profile_sensor_data)
         self._home_pub = self.create_publisher(HomePosition, 'vehicle/home', LATCHED)
         self._state_pub = self.create_publisher(VehicleState, 'vehicle/state', LATCHED)
-        self._link = self._open_link()
+        # The input first: the link's first status (link_up) may go out before this returns,
+        # and a route published on seeing it must count as live, not as history.
+        self._link = None
         vehicle = MutuallyExclusiveCallbackGroup()
         self._input = PipelineSubscription(self, Route, 'route/refined', self._on_route,
                                            callback_group=vehicle)
@@ -171,6 +173,7 @@ class BridgeNode(Node):
                             callback_group=vehicle)
         self.create_service(ClearMission, 'mission/clear', self._on_clear, callback_group=vehicle)
         self.create_service(StartMission, 'mission/start', self._on_start, callback_group=vehicle)
+        self._link = self._open_link()
 
     def _open_link(self):
         url = self.get_parameter('connection_url').value

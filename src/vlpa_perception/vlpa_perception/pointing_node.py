@@ -141,10 +141,11 @@ class PointingNode(Node):
         for name, default, description in _PARAMS:
             self.declare_parameter(name, default, ParameterDescriptor(
                 description=description, read_only=name in _READ_AT_START))
-        self._scene_pub = self.create_publisher(Scene, 'scene', LATCHED)
         work = MutuallyExclusiveCallbackGroup()
+        # the input before the output: a client that sees it and publishes is live input
         self._input = PipelineSubscription(self, MissionRequest, 'mission_request',
                                            self._on_request, callback_group=work)
+        self._scene_pub = self.create_publisher(Scene, 'scene', LATCHED)
         self.create_service(PointObjects, 'point_objects', self._on_point, callback_group=work)
         self.create_service(ParseInstruction, 'parse_instruction', self._on_parse,
                             callback_group=ReentrantCallbackGroup())

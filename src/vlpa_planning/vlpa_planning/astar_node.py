@@ -70,11 +70,12 @@ class AstarNode(Node):
         self.declare_parameter('smooth', True, ParameterDescriptor(
             description='Shorten A* paths by line of sight (any-angle), collision-free'))
         self._latest = None  # (route, grid, georef) of the last refined mission, for plan_path
+        # the input before the outputs: a client that sees them and publishes is live input
+        self._input = PipelineSubscription(self, Route, 'route/ordered', self._on_ordered)
         self._route_pub = self.create_publisher(Route, 'route/refined', LATCHED)
         self._path_pub = self.create_publisher(Path, 'path', LATCHED)
         self._grid_pub = self.create_publisher(OccupancyGrid, 'grid', LATCHED)
         self._markers_pub = self.create_publisher(MarkerArray, 'markers', LATCHED)
-        self._input = PipelineSubscription(self, Route, 'route/ordered', self._on_ordered)
         self.create_service(GetPlan, 'plan_path', self._on_plan_path)
 
     def refine(self, ordered: Route):

@@ -37,8 +37,9 @@ class TspNode(Node):
         self.declare_parameter('time_budget_s', 0.3, ParameterDescriptor(
             description='Time the TSP solver may use beyond exact small cases, seconds',
             floating_point_range=[FloatingPointRange(from_value=0.001, to_value=60.0)]))
-        self._pub = self.create_publisher(Route, 'route/ordered', LATCHED)
+        # the input before the outputs: a client that sees them and publishes is live input
         self._input = PipelineSubscription(self, Scene, 'scene', self._on_scene)
+        self._pub = self.create_publisher(Route, 'route/ordered', LATCHED)
         self.create_service(OrderWaypoints, 'order_waypoints', self._on_order)
 
     def _closed_objective(self, scene: Scene) -> bool:
