@@ -21,12 +21,14 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/ActiveMissions.msg"
   "msg/HomePosition.msg"
   "msg/VehicleState.msg"
+  "msg/GeoObstacle.msg"
   "srv/PointObjects.srv"
   "srv/ParseInstruction.srv"
   "srv/OrderWaypoints.srv"
   "srv/UploadMission.srv"
   "srv/ClearMission.srv"
   "srv/StartMission.srv"
+  "srv/ReplanMission.srv"
   "action/PlanMission.action"
   DEPENDENCIES std_msgs geometry_msgs sensor_msgs nav_msgs
 )

@@ -28,5 +28,8 @@ float64[] sortie_lengths_m   # per sortie, what max_flight_m bounds: its legs (a
 float64 planning_time_s      # time this stage took
 MissionOptions options
 string output_dir
+string replanned_from        # the mission this route re-plans in flight (mission/replan): it
+                             # starts where the vehicle was, and the bridge never auto-uploads
+                             # it; empty: planned from home
 string[] warnings
 ErrorCode error              # not SUCCESS: this or an earlier stage failed

@@ -1,4 +1,5 @@
-"""The planning API the ROS nodes call: order targets (TSP), refine legs (A*), single legs.
+"""The planning API the ROS nodes call: order targets (TSP), refine legs (A*), single legs,
+re-plan a mission in flight from the vehicle (`replan_route`).
 
 All points are image pixels (x right, y down) on the grid's tile; lengths are ground units of
 the grid (metres when its `metres_per_px` comes from the geo-reference). Every function returns
@@ -523,6 +524,76 @@ def plan_route(home_px, targets_px, grid: ObstacleGrid, closed: bool, smooth: bo
     return RouteResult(refined.code, refined.message, order.order, refined.legs, refined.path,
                        refined.leg_lengths, refined.total_length, tuple(visit), warnings,
                        order.method, order.optimal)
+
+
+def replan_route(start_px, home_px, targets_px, grid: ObstacleGrid, to_home: bool,
+                 skip: Sequence[int] = (), smooth: bool = True, time_budget_s: float = 0.3,
+                 goal_tolerance: Optional[float] = None, method: str = 'auto',
+                 neighbours: Optional[int] = NEIGHBOURS) -> RouteResult:
+    """A new route for a mission in flight: from `start_px` (the vehicle) through every target
+    whose index is not in `skip` (done or dropped), ordered anew on `grid`, then home when
+    `to_home` (the start and home both fixed: `tsp.solve_fixed_end`), else ending at the last
+    target (an open path). Every leg is refined as `refine_route` refines it.
+
+    order: indices into `targets_px`, the targets left in visiting order; legs: start -> first
+    target, ..., last target [-> home]; targets_px: the targets left as planned (moved out of
+    obstacles, as `order_targets` moves them), in visiting order. Messages number targets by
+    their index in `targets_px`. Nothing left to visit is NO_VIAPOINTS_GIVEN unless the route
+    goes home (then it is the one leg home)."""
+    count = len(targets_px)
+    skipped = {int(i) for i in skip}
+    outside = sorted(i for i in skipped if not 0 <= i < count)
+    if outside:
+        raise PlanningError(PlanningCode.INVALID_INPUT, f'target(s) {outside} to skip are not '
+                            f'among the {count} targets')
+    left = [i for i in range(count) if i not in skipped]
+    if not left and not to_home:
+        return RouteResult(PlanningCode.NO_VIAPOINTS_GIVEN, 'no targets left to visit, and the '
+                           'mission does not return home')
+    warnings: list = []
+    try:
+        start, pts = _prepare(start_px, [targets_px[i] for i in left], grid, goal_tolerance,
+                              warnings, 'the vehicle', ids=left)
+        home = _point(home_px, 'home')
+        if to_home and not grid.is_free(*home):
+            raise _Failure(PlanningCode.GOAL_OCCUPIED, f'home {home} is inside an obstacle: the '
+                           'mission cannot return there')
+    except _Failure as f:
+        return RouteResult(f.code, f.message, warnings=tuple(warnings))
+    search = search_for(grid)
+    stops = [start] + pts + ([home] if to_home else [])
+    names = [f'target {i}' for i in left] + ['home'] * to_home
+    dist, _exact = estimate_distances(search, stops, smooth, neighbours)
+    unreachable = [names[k - 1] for k in range(1, len(stops)) if not math.isfinite(dist[0, k])]
+    if unreachable:
+        return RouteResult(PlanningCode.NO_VALID_PATH, 'no collision-free path from the vehicle '
+                           f'to {", ".join(unreachable)}', warnings=tuple(warnings))
+    result = tsp.solve_fixed_end(dist, method, time_budget_s) if to_home else \
+        tsp.solve(dist, False, method, time_budget_s)
+    nodes = [0] + [k + 1 for k in result.order] + ([len(stops) - 1] if to_home else [])
+    legs, missing = [], []
+    for a, b in zip(nodes, nodes[1:]):
+        leg = search.astar(stops[a], stops[b], smooth)
+        if leg is None:
+            missing.append(names[b - 1])
+        else:
+            legs.append(leg)
+    if missing:
+        return RouteResult(PlanningCode.NO_VALID_PATH,
+                           f'no collision-free path to {", ".join(missing)}',
+                           warnings=tuple(warnings))
+    path = list(legs[0].points)
+    for leg in legs[1:]:
+        path.extend(leg.points[1:])
+    lengths = tuple(leg.length for leg in legs)
+    order = tuple(left[k] for k in result.order)
+    return RouteResult(PlanningCode.SUCCESS,
+                       f'{len(order)} targets left from the vehicle'
+                       f'{", then home" if to_home else ""}: {len(legs)} legs, length '
+                       f'{sum(lengths):.1f}', order, tuple(leg.points for leg in legs),
+                       tuple(path), lengths, float(sum(lengths)),
+                       tuple(pts[k] for k in result.order), tuple(warnings), result.method,
+                       result.optimal)
 
 
 def warm_up() -> None:

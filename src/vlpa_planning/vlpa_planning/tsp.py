@@ -3,6 +3,8 @@
 The input is a symmetric (N+1)x(N+1) matrix of path lengths, row/column 0 = home. A route is an
 array home, t1..tN, END with both ends fixed: END is home again for a closed tour and a node at
 distance 0 from everything for an open path, so one local search serves both.
+`solve_fixed_end` orders an open path whose far end is given too (a vehicle in flight back
+home) on the same solvers.
 
 Solvers: `exact` (Held-Karp dynamic programming, N <= EXACT_MAX_TARGETS); `ils` (nearest
 neighbour start, then Lin-Kernighan chains of 2-opt flips (up to LK_DEPTH deep, LK_BREADTH first
@@ -102,6 +104,32 @@ def solve(dist, closed: bool, method: str = 'auto', time_budget_s: float = 0.3,
         order = _fast_tsp(dist, closed, time_budget_s)
         return TspResult(order, route_cost(dist, order, closed), 'fast_tsp', False, False)
     raise PlanningError(PlanningCode.INVALID_INPUT, f'unknown TSP method {method!r}')
+
+
+def solve_fixed_end(dist, method: str = 'auto', time_budget_s: float = 0.3) -> TspResult:
+    """Order the targets of a symmetric (N+2)x(N+2) matrix on an open path from node 0 to node
+    N+1, both ends fixed (from a vehicle in flight back home, say).
+
+    Solved by `solve` as a closed tour through all N+2 nodes in which the edge between the two
+    ends is forced: it alone keeps length 0 while every other edge gains more than any route's
+    length, so every tour without it is longer than every tour with it. order: target indices
+    0..N-1 (nodes 1..N) from node 0 on; cost: the open path's length, end included."""
+    dist = _check_matrix(dist)
+    if dist.shape[0] < 2:
+        raise PlanningError(PlanningCode.INVALID_INPUT, 'a path with a fixed end needs both '
+                            f'ends in the matrix, got shape {dist.shape}')
+    end = dist.shape[0] - 1
+    forced = dist + (float(dist.max()) * dist.shape[0] + 1.0)
+    np.fill_diagonal(forced, 0.0)
+    forced[0, end] = forced[end, 0] = 0.0
+    result = solve(forced, True, method, time_budget_s)
+    order = list(result.order)  # tour nodes 1..N+1 as 0..N: N is the fixed end
+    if order[0] == end - 1:
+        order.reverse()
+    order = tuple(order[:-1])
+    nodes = [0] + [i + 1 for i in order] + [end]
+    cost = float(sum(dist[a, b] for a, b in zip(nodes, nodes[1:])))
+    return TspResult(order, cost, result.method, result.optimal, result.capped)
 
 
 def _check_matrix(dist) -> np.ndarray:
