@@ -7,7 +7,9 @@ Listens on SCHEME://127.0.0.1:PORT (udpin by default). Prints one JSON object pe
   {"event": "mission", "result": NAME, "items": [{MISSION_ITEM_INT fields}, ...]}
   {"event": "current", "seq": N}
   {"event": "arm", "armed": BOOL} / {"event": "mode", "mode": NAME} / {"event": "clear"}
-Reads commands from stdin, one per line: "complete" (the current item is reached), "quit".
+  {"event": "completed"} / {"event": "moved", "lat": LAT, "lon": LON} (after those commands)
+Reads commands from stdin, one per line: "complete" (the current item is reached),
+"goto LAT LON" (the vehicle is there from now on), "quit".
 """
 
 import argparse
@@ -70,15 +72,17 @@ def main():
         lambda _r, mode, _ud: emit(event='mode', mode=getattr(mode, 'name', str(mode))))
 
     stop = threading.Event()
+    where = [args.lat, args.lon]
 
     def publish_positions():
         # MAVSDK 4.1 sends this home's altitude as 0 (seen here); test_link checks altitudes
         telemetry.publish_home(Position(args.lat, args.lon, 0.0, 0.0))
         while not stop.is_set():
-            position = Position(args.lat, args.lon, 300.0, 100.0)
+            lat, lon = where
+            position = Position(lat, lon, 300.0, 100.0)
             telemetry.publish_position(position, VelocityNed(0.0, 0.0, 0.0), Heading(90.0))
             telemetry.publish_raw_gps(
-                RawGps(int(time.time() * 1e6), args.lat, args.lon, 300.0, 0.9, 1.2, 0.0, 0.0,
+                RawGps(int(time.time() * 1e6), lat, lon, 300.0, 0.9, 1.2, 0.0, 0.0,
                        GPS_ALT_ELLIPSOID_M, 0.8, 1.5, 0.1, 1.0, 0.0),
                 GpsInfo(11, FixType.FIX_3D))
             time.sleep(0.1)
@@ -90,6 +94,9 @@ def main():
         if command == 'complete':
             mission_server.set_current_item_complete()
             emit(event='completed')
+        elif command.startswith('goto '):
+            where[:] = [float(v) for v in command.split()[1:3]]
+            emit(event='moved', lat=where[0], lon=where[1])
         elif command == 'quit':
             break
     stop.set()

@@ -6,7 +6,9 @@ complete flight from take-off to RTL or landing at home) and publishes `mission/
 (latched). Uploading, clearing and starting are explicit services (`mission/upload`, with the
 sortie to upload, `mission/clear`, `mission/start`); only the `auto_upload` parameter makes a
 refined route (its first sortie) go to the vehicle by itself, and nothing ever starts a mission
-implicitly.
+implicitly. A route re-planned in flight (`replanned_from`, from the mission node's
+`mission/replan`) is written like any other but never auto-uploaded: its upload asks
+`mission/upload` to make the row to continue from current once the mission is verified.
 
 `mission/progress` and `mission/start` number items as the rows of `mission.waypoints` (home
 row 0, the first flight item 1), whatever the firmware's own sequence numbers are. Progress also
@@ -303,6 +305,12 @@ class BridgeNode(Node):
         self.get_logger().info(f'mission {route.mission_id}: {len(missions)} sortie(s), '
                                f'{sum(status.sortie_item_counts)} items -> {status.plan_file}')
         if self.get_parameter('auto_upload').value:
+            if route.replanned_from:
+                self.get_logger().info(
+                    f'mission {route.mission_id}: not auto-uploaded: it re-plans mission '
+                    f'{route.replanned_from} in flight, and mission/replan uploads it (or the '
+                    'operator, after replan_confirm) with the item to continue from')
+                return
             if Time.from_msg(route.header.stamp) < self._started:
                 self.get_logger().warning(
                     f'mission {route.mission_id}: not auto-uploaded: the route predates this '
@@ -364,14 +372,34 @@ class BridgeNode(Node):
             else:
                 mission, status = self._mission_of(request.route, request.sortie)
             response.item_count = len(mission.items)
+            if request.current_item > len(mission.items):
+                raise BridgeError(BridgeCode.INVALID_INPUT,
+                                  f'current_item {request.current_item}: the mission has rows '
+                                  f'1..{len(mission.items)}')
             response.error = self._upload(status.mission_id, mission, status,
                                           request.timeout_s)
+            if response.error.code == ErrorCode.SUCCESS and request.current_item > 0:
+                response.error = self._continue_at(request.current_item, response.error)
         except BridgeError as exc:
             response.error = error(exc.code, exc.message)
         except Exception as exc:  # a bad request must fail with a code, never kill the node
             self.get_logger().error(f'mission/upload: {traceback.format_exc()}')
             response.error = error(ErrorCode.UNKNOWN, f'upload failed: {exc!r}')
         return response
+
+    def _continue_at(self, row: int, uploaded: ErrorCode) -> ErrorCode:
+        """After a verified upload, make waypoints row `row` current (MISSION_SET_CURRENT)."""
+        current = self._set_row(row)
+        self.get_logger().info(f'current row {row}: {current.code.name}: {current.message}')
+        if not current.ok:
+            return error(current.code, f'{uploaded.message}; but making row {row} current '
+                         f'failed: {current.message}')
+        return error(ErrorCode.SUCCESS, f'{uploaded.message}; row {row} current')
+
+    def _set_row(self, row: int) -> CommandResult:
+        """MISSION_SET_CURRENT of a waypoints row: seq = row on ArduPilot, row - 1 on PX4."""
+        offset = 0 if self._link.config.convention == 'ardupilot' else 1
+        return self._link.set_current(row - offset)
 
     def _mission_of(self, route: Route, sortie: int = 0):
         """The mission of sortie `sortie` (1-based, 0: the first) a route asks to upload, with
@@ -452,8 +480,7 @@ class BridgeNode(Node):
                 return CommandResult(BridgeCode.READBACK_MISMATCH,
                                      f'not arming: the vehicle no longer holds the verified '
                                      f'mission ({difference}); upload it again')
-            offset = 0 if convention == 'ardupilot' else 1
-            current = self._link.set_current(first - offset)
+            current = self._set_row(first)
             if not current.ok:
                 return current
             return self._link.start(

@@ -2,7 +2,8 @@
 # with a description in its node: `ros2 param describe /vlpa/<node> <name>` shows it.
 /**:
   ros__parameters:
-    # Shared by the TSP and A* nodes, so both plan on the same grid.
+    # Shared by the TSP and A* nodes and the mission node's re-planning, so all plan on the
+    # same grid.
     cell_size_px: 5.0
     safety_margin_m: 5.0
     # Shared by the pointing node (regions) and the planners (obstacles known only as points).
@@ -63,3 +64,5 @@
     stage_timeout_s: 180.0
     mission_timeout_s: 900.0
     upload_timeout_s: 60.0
+    replan_confirm: false   # true: mission/replan writes the new mission, the operator uploads
+    replan_fix_max_age_s: 3.0

@@ -3,6 +3,12 @@
 mission_request -> (pointing) scene -> (tsp) route/ordered -> (astar) route/refined
 -> (bridge) mission/status [-> mission/upload]. Every message carries the mission id, so missions
 running at once do not mix; the first stage that reports an error ends the mission with its code.
+
+Also serves `mission/replan` (ReplanMission.srv) for a mission in flight: it keeps the latest
+refined routes, the bridge's `mission/progress` and `vehicle/fix`, plans the targets left from
+the vehicle (vlpa_bringup.replanning), publishes the new route on `route/refined` for the bridge
+to write, and uploads it through `mission/upload` with the row to continue from, unless
+`replan_confirm` leaves that to the operator.
 """
 import math
 import os
@@ -10,7 +16,7 @@ import threading
 import time
 import traceback
 import uuid
-from collections import deque
+from collections import OrderedDict, deque
 from dataclasses import dataclass
 
 import rclpy
@@ -24,18 +30,22 @@ from vlpa_bridge.errors import BridgeError
 from vlpa_bridge.output_roots import default_roots, resolve_output_dir
 from sensor_msgs.msg import NavSatFix
 from vlpa_interfaces.action import PlanMission
-from vlpa_interfaces.msg import (ActiveMissions, ErrorCode, HomePosition, MissionRequest,
-                                 MissionStatus, Route, Scene)
-from vlpa_interfaces.srv import UploadMission
+from vlpa_interfaces.msg import (ActiveMissions, ErrorCode, HomePosition, MissionProgress,
+                                 MissionRequest, MissionStatus, Route, Scene)
+from vlpa_interfaces.srv import ReplanMission, UploadMission
 from vlpa_planning.conversions import error
-from vlpa_planning.ros_common import LATCHED, spin
+from vlpa_planning.errors import PlanningError
+from vlpa_planning.planner import warm_up
+from vlpa_planning.ros_common import LATCHED, declare_grid_parameters, spin
 
 from vlpa_bringup.home_source import Home, HomeError, resolve_home
+from vlpa_bringup.replanning import CONTINUE_ROW, replan, vehicle_position
 from vlpa_bringup.report import write_route_picture, write_summary
 
 
 # Each running goal holds one executor thread while it waits; the rest serve the subscriptions.
 MAX_MISSIONS = 6
+_KEEP_ROUTES = 32  # refined routes kept for mission/replan
 _CANCELED_IN_QUEUE = 'canceled while queued'
 # (topic key, stage name, progress once that stage has answered)
 STAGES = (('scene', 'perception', 0.3), ('ordered', 'ordering', 0.5),
@@ -76,6 +86,15 @@ class MissionNode(Node):
             description='Goals that may wait for a free slot; a goal past it ends at once with '
                         'NOT_READY saying the queue is full', read_only=True,
             integer_range=[IntegerRange(from_value=0, to_value=1000)]))
+        self.declare_parameter('replan_confirm', False, ParameterDescriptor(
+            description='true: mission/replan only writes the re-planned mission (its files '
+                        'and mission/status) and the operator uploads it (mission/upload with '
+                        'current_item); false: it is uploaded, verified and continued at once'))
+        self.declare_parameter('replan_fix_max_age_s', 3.0, ParameterDescriptor(
+            description='mission/replan refuses a vehicle/fix older than this (NOT_READY), '
+                        'seconds'))
+        declare_grid_parameters(self)  # mission/replan plans on the planners' grid
+        warm_up()
         self._group = ReentrantCallbackGroup()
         self._answers: dict[str, dict] = {}
         self._cond = threading.Condition()
@@ -91,6 +110,20 @@ class MissionNode(Node):
                                      LATCHED, callback_group=self._group)
         self._upload = self.create_client(UploadMission, 'mission/upload',
                                           callback_group=self._group)
+        self._routes: OrderedDict[str, Route] = OrderedDict()  # refined, by mission id
+        self._progress: MissionProgress | None = None
+        self._vehicle_fix: tuple[NavSatFix | None, float] = (None, 0.0)  # with its arrival
+        self._replanning = threading.Lock()
+        self._route_pub = self.create_publisher(Route, 'route/refined', LATCHED)
+        self.create_subscription(MissionProgress, 'mission/progress',
+                                 lambda msg: setattr(self, '_progress', msg), 10,
+                                 callback_group=self._group)
+        self.create_subscription(
+            NavSatFix, 'vehicle/fix',
+            lambda msg: setattr(self, '_vehicle_fix', (msg, time.monotonic())),
+            qos_profile_sensor_data, callback_group=self._group)
+        self.create_service(ReplanMission, 'mission/replan', self._on_replan,
+                            callback_group=self._group)
         self._vehicle_home = self._fix = None  # the latest of each, for home_source
         self.create_subscription(HomePosition, 'vehicle/home',
                                  lambda msg: setattr(self, '_vehicle_home', msg), LATCHED,
@@ -174,6 +207,8 @@ class MissionNode(Node):
         return self._finish(run, PlanMission.Result(), 'queued', why)
 
     def _on_answer(self, key: str, msg) -> None:
+        if key == 'refined' and msg.error.code == ErrorCode.SUCCESS:
+            self._remember_route(msg)
         if key == 'status' and msg.state not in (MissionStatus.STATE_FILES_WRITTEN,
                                                  MissionStatus.STATE_FAILED):
             return
@@ -217,16 +252,22 @@ class MissionNode(Node):
             self._active_pub.publish(msg)
 
     def _wait(self, run: _Run, key: str, timeout_s: float):
+        return self._wait_answer(run.mission_id, key, timeout_s,
+                                 lambda: run.handle.is_cancel_requested)
+
+    def _wait_answer(self, mission_id: str, key: str, timeout_s: float, canceled):
+        """The stage answer `key` of a mission in _answers; 'canceled' when canceled() or the
+        node stops first, None after timeout_s."""
         deadline = time.monotonic() + timeout_s
         with self._cond:
-            while key not in self._answers[run.mission_id]:
-                if run.handle.is_cancel_requested or self._stopping or not rclpy.ok():
+            while key not in self._answers[mission_id]:
+                if canceled() or self._stopping or not rclpy.ok():
                     return 'canceled'
                 left = deadline - time.monotonic()
                 if left <= 0:
                     return None
                 self._cond.wait(min(left, 0.1))
-            return self._answers[run.mission_id][key]
+            return self._answers[mission_id][key]
 
     def _execute(self, goal_handle):
         with self._slot_lock:
@@ -324,13 +365,13 @@ class MissionNode(Node):
             override_options=goal.override_options, options=goal.options,
             max_flight_m=goal.max_flight_m, output_dir=output_dir)
 
-    def _upload_route(self, route: Route, sortie: int) -> ErrorCode:
+    def _upload_route(self, route: Route, sortie: int, current_item: int = 0) -> ErrorCode:
         timeout = self.get_parameter('upload_timeout_s').value
         if not self._upload.wait_for_service(timeout_sec=5.0):
             return error(ErrorCode.NOT_READY, 'the bridge serves no mission/upload')
         done = threading.Event()
-        future = self._upload.call_async(UploadMission.Request(route=route, sortie=sortie,
-                                                               timeout_s=timeout))
+        future = self._upload.call_async(UploadMission.Request(
+            route=route, sortie=sortie, timeout_s=timeout, current_item=current_item))
         future.add_done_callback(lambda _f: done.set())
         # The bridge cancels the transfer at `timeout` itself; the readback follows, and takes
         # about as long again. Past that the bridge is not answering at all.
@@ -343,6 +384,110 @@ class MissionNode(Node):
                 return error(ErrorCode.TIMEOUT, f'the bridge did not answer the upload within '
                              f'{2.0 * timeout + 10.0:.0f} s; the vehicle may hold part of it')
         return future.result().error
+
+    def _remember_route(self, route: Route) -> None:
+        with self._cond:
+            self._routes[route.mission_id] = route
+            self._routes.move_to_end(route.mission_id)
+            while len(self._routes) > _KEEP_ROUTES:
+                self._routes.popitem(last=False)
+
+    def _on_replan(self, request, response):
+        """mission/replan, one at a time (ReplanMission.srv)."""
+        if not self._replanning.acquire(blocking=False):
+            response.error = error(ErrorCode.NOT_READY, 'another re-plan is running; try again')
+            return response
+        started = time.monotonic()
+        try:
+            self._replan(request, response)
+        except Exception as exc:  # a bug must answer with a code, never kill the service
+            self.get_logger().error(f'mission/replan: {traceback.format_exc()}')
+            response.error = error(ErrorCode.UNKNOWN,
+                                   f're-planning failed: {type(exc).__name__}: {exc}')
+        finally:
+            self._replanning.release()
+        took = time.monotonic() - started
+        if response.error.code == ErrorCode.SUCCESS:
+            self.get_logger().info(f'mission {request.mission_id}: re-planned as '
+                                   f'{response.new_mission_id} in {took:.3f} s: '
+                                   f'{response.error.message}')
+        else:
+            self.get_logger().warning(f'mission {request.mission_id}: re-plan '
+                                      f'{response.error.name}: {response.error.message}')
+        return response
+
+    def _replan(self, request, response) -> None:
+        with self._cond:
+            route = self._routes.get(request.mission_id)
+        if route is None:
+            response.error = error(ErrorCode.INVALID_INPUT, f'unknown mission '
+                                   f'{request.mission_id!r}: no refined route of that id seen')
+            return
+        progress = self._progress
+        flown = progress.mission_id if progress is not None else ''
+        if flown != request.mission_id:
+            response.error = error(ErrorCode.NOT_READY, f'mission {request.mission_id} is not '
+                                   'the one the vehicle flies: the bridge reports progress of '
+                                   f'{flown or "none"} (upload it and wait for its progress)')
+            return
+        fix, received = self._vehicle_fix
+        age, max_age = time.monotonic() - received, self.get_parameter(
+            'replan_fix_max_age_s').value
+        try:
+            if fix is not None and age > max_age:
+                raise PlanningError(ErrorCode.NOT_READY, f'the latest vehicle/fix is {age:.1f} '
+                                    f's old (replan_fix_max_age_s: {max_age:g})')
+            position = vehicle_position(fix)
+        except PlanningError as exc:
+            response.error = error(exc.code, exc.message)
+            return
+        response.targets_done = list(progress.targets_done)
+        get = self.get_parameter
+        new = replan(route, progress.targets_done, request.drop_targets, request.obstacles,
+                     position, uuid.uuid4().hex[:12], self.get_clock().now().to_msg(),
+                     get('cell_size_px').value, get('safety_margin_m').value,
+                     get('obstacle_radius_px').value)
+        response.route = new
+        if new.error.code != ErrorCode.SUCCESS:
+            response.error = new.error
+            return
+        response.new_mission_id, response.continue_item = new.mission_id, CONTINUE_ROW
+        status = self._write_replanned(new)
+        if status.state == MissionStatus.STATE_FAILED:
+            response.error = status.error
+            return
+        self._remember_route(new)
+        if get('replan_confirm').value:
+            response.error = error(ErrorCode.SUCCESS, f'{new.error.message}; written to '
+                                   f'{status.plan_file}: upload it (mission/upload, '
+                                   f'current_item {CONTINUE_ROW}) to fly it')
+            return
+        uploaded = self._upload_route(new, 1, CONTINUE_ROW)
+        response.uploaded = uploaded.code == ErrorCode.SUCCESS
+        response.error = uploaded if not response.uploaded else \
+            error(ErrorCode.SUCCESS, f'{new.error.message}; {uploaded.message}')
+
+    def _write_replanned(self, route: Route) -> MissionStatus:
+        """Publish a re-planned route on route/refined, listed in mission/active meanwhile so
+        the bridge works on it at once; the bridge's status of its files (FAILED on timeout)."""
+        with self._cond:
+            self._answers[route.mission_id] = {}
+        self._publish_active()
+        try:
+            self._route_pub.publish(route)
+            timeout = self.get_parameter('stage_timeout_s').value
+            status = self._wait_answer(route.mission_id, 'status', timeout, lambda: False)
+        finally:
+            with self._cond:
+                self._answers.pop(route.mission_id, None)
+            self._publish_active()
+        if isinstance(status, MissionStatus):
+            return status
+        why = 'the mission node is shutting down' if status == 'canceled' else \
+            f'the bridge wrote no files within {timeout:g} s (stage_timeout_s)'
+        return MissionStatus(mission_id=route.mission_id, state=MissionStatus.STATE_FAILED,
+                             error=error(ErrorCode.TIMEOUT if status is None
+                                         else ErrorCode.CANCELED, why))
 
     def _write_outputs(self, goal, answers, times, status) -> list[str]:
         folder = os.path.dirname(status.plan_file or status.waypoints_file)

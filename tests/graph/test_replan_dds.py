@@ -1,0 +1,298 @@
+"""Re-planning in flight over real DDS: the mission node and the bridge in their own processes,
+the MAVSDK vehicle in another. A mission is uploaded, the vehicle steps through its first
+target and moves on, an obstacle comes in on `mission/replan`: the vehicle then holds the new
+mission (its lines clear of the obstacle, the done target not in it, every other one once) with
+the item after its take-off current, or, with replan_confirm, nothing changes on the vehicle
+until the operator uploads the written mission."""
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+import uuid
+
+import pytest
+import rclpy
+from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+from rcl_interfaces.srv import SetParameters
+from rclpy.qos import qos_profile_sensor_data
+from sensor_msgs.msg import NavSatFix
+from vlpa_interfaces.msg import (ErrorCode, GeoObstacle, MissionOptions, MissionProgress,
+                                 MissionStatus, Route)
+from vlpa_interfaces.srv import ReplanMission, UploadMission
+from vlpa_planning.conversions import error, fill_route_geometry, georef_to_msg, pointed_object
+from vlpa_planning.geo import GeoReference
+from vlpa_planning.ros_common import LATCHED
+
+from bridge.bridge_helpers import Vehicle, free_udp_port
+
+GEOREF = GeoReference(42.8845, -85.4235, 42.8775, -85.4143, 512, 512)
+HOME_PX = (51.2, 51.2)
+TARGETS_PX = [(150.0, 100.0), (420.0, 120.0), (430.0, 400.0), (150.0, 420.0)]
+# the vehicle, a quarter of the way from target 0 to target 1 (target 0 done)
+VEHICLE_PX = (217.5, 105.0)
+# across the straight line from the vehicle to target 1
+WALL_PX = [(300.0, 40.0), (330.0, 40.0), (330.0, 300.0), (300.0, 300.0)]
+TIMEOUT_S = 20.0
+WAYPOINT, RTL = 16, 20
+
+
+def latlon(p):
+    return GEOREF.pixel_to_latlon(*p)
+
+
+def make_route(mission_id: str) -> Route:
+    lat, lon = latlon(HOME_PX)
+    route = Route(mission_id=mission_id, georef=georef_to_msg(GEOREF),
+                  home=NavSatFix(latitude=lat, longitude=lon, altitude=0.0),
+                  targets=[pointed_object('building', x, y, GEOREF) for x, y in TARGETS_PX],
+                  order=[0, 1, 2, 3], closed=True,
+                  options=MissionOptions(altitude_m=60.0, return_home=True),
+                  error=error())
+    route.header.frame_id = 'map'
+    stops = [HOME_PX] + TARGETS_PX + [HOME_PX]
+    fill_route_geometry(route, list(zip(stops, stops[1:])), GEOREF)
+    return route
+
+
+def wall(*extra) -> GeoObstacle:
+    lats, lons = zip(*(latlon(p) for p in WALL_PX))
+    return GeoObstacle(label='crane', latitudes=list(lats) + list(extra),
+                       longitudes=list(lons) + list(extra))
+
+
+def _cross(o, a, b):
+    return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
+
+
+def crosses(p, q, polygon) -> bool:
+    """Whether segment pq enters the polygon (an end inside, or an edge crossed)."""
+    def inside(pt):
+        x0, y0 = polygon[0]
+        x1, y1 = polygon[2]
+        return min(x0, x1) <= pt[0] <= max(x0, x1) and min(y0, y1) <= pt[1] <= max(y0, y1)
+    if inside(p) or inside(q):
+        return True
+    for a, b in zip(polygon, polygon[1:] + polygon[:1]):
+        if (_cross(a, b, p) > 0) != (_cross(a, b, q) > 0) and \
+                (_cross(p, q, a) > 0) != (_cross(p, q, b) > 0):
+            return True
+    return False
+
+
+class Flight:
+    """The bridge and the mission node in a namespace of their own, the vehicle, and a client
+    node here."""
+
+    def __init__(self, tmp):
+        self.namespace = f'/replan_t{uuid.uuid4().hex[:6]}'
+        self.vehicle = Vehicle(free_udp_port())
+        self.logs = {name: tmp / f'{name}.log' for name in ('bridge', 'mission')}
+        roots = f'output_roots:=["{tmp}"]'
+        params = {
+            'bridge': [f'connection_url:={self.vehicle.url}', roots, 'firmware:=px4',
+                       'upload_fence:=false', 'link_timeout_s:=1.5', 'item_timeout_s:=0.5',
+                       'retries:=2'],
+            'mission': [roots]}
+        modules = {'bridge': 'vlpa_bridge.bridge_node', 'mission': 'vlpa_bringup.mission_node'}
+        self.processes = {}
+        for name, module in modules.items():
+            with open(self.logs[name], 'w') as out:
+                self.processes[name] = subprocess.Popen(
+                    [sys.executable, '-m', module, '--ros-args', '-r',
+                     f'__ns:={self.namespace}'] + [a for p in params[name] for a in ('-p', p)],
+                    stdout=out, stderr=subprocess.STDOUT)
+        self.node = rclpy.create_node('replan_test', namespace=self.namespace)
+        self.statuses, self.progress, self.fixes = [], [], []
+        self.node.create_subscription(MissionStatus, 'mission/status', self.statuses.append,
+                                      LATCHED)
+        self.node.create_subscription(MissionProgress, 'mission/progress', self.progress.append,
+                                      100)
+        self.node.create_subscription(NavSatFix, 'vehicle/fix', self.fixes.append,
+                                      qos_profile_sensor_data)
+        self.route_pub = self.node.create_publisher(Route, 'route/refined', LATCHED)
+        self.upload = self.node.create_client(UploadMission, 'mission/upload')
+        self.replan = self.node.create_client(ReplanMission, 'mission/replan')
+        # the mission node loads the planner's compiled kernels first (compiles them, once)
+        for client in (self.upload, self.replan):
+            assert client.wait_for_service(timeout_sec=90.0), \
+                f'{client.srv_name} not served:\n{self.log()}'
+
+    def log(self) -> str:
+        return '\n'.join(f'--- {n}\n{p.read_text()[-3000:]}' for n, p in self.logs.items())
+
+    def wait_for(self, accept, what: str, timeout: float = TIMEOUT_S):
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            found = accept()
+            if found:
+                return found
+            for name, process in self.processes.items():
+                assert process.poll() is None, f'{name} exited:\n{self.log()}'
+            rclpy.spin_once(self.node, timeout_sec=0.05)
+        raise AssertionError(f'no {what} within {timeout} s:\n{self.log()}')
+
+    def call(self, client, request):
+        assert client.wait_for_service(timeout_sec=TIMEOUT_S), f'{client.srv_name} not served'
+        future = client.call_async(request)
+        rclpy.spin_until_future_complete(self.node, future, timeout_sec=TIMEOUT_S)
+        assert future.done(), f'{client.srv_name}: no answer:\n{self.log()}'
+        return future.result()
+
+    def status(self, mission_id: str, state: int) -> MissionStatus:
+        return self.wait_for(lambda: next((s for s in self.statuses if s.mission_id == mission_id
+                                           and s.state == state), None),
+                             f'status {state} of {mission_id}')
+
+    def set_confirm(self, value: bool) -> None:
+        client = self.node.create_client(SetParameters, 'mission/set_parameters')
+        response = self.call(client, SetParameters.Request(parameters=[Parameter(
+            name='replan_confirm', value=ParameterValue(type=ParameterType.PARAMETER_BOOL,
+                                                        bool_value=value))]))
+        assert response.results[0].successful
+        self.node.destroy_client(client)
+
+    def close(self) -> None:
+        self.node.destroy_node()
+        for process in self.processes.values():
+            if process.poll() is None:
+                process.send_signal(signal.SIGINT)
+        for process in self.processes.values():
+            try:
+                process.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                process.kill()
+                process.wait()
+        self.vehicle.stop()
+
+
+@pytest.fixture(scope='module')
+def flight(tmp_path_factory):
+    rclpy.init()
+    flight = Flight(tmp_path_factory.mktemp('replan'))
+    try:
+        yield flight
+    finally:
+        flight.close()
+        rclpy.shutdown()
+
+
+def flown_lines(items):
+    """(from, to) pixel segments the vehicle flies from row 2 on (row 1, the take-off at home,
+    is skipped by the re-planned mission), RTL back home."""
+    points = []
+    for item in items[1:]:
+        if item['command'] == WAYPOINT:
+            points.append(GEOREF.latlon_to_pixel(item['x'] / 1e7, item['y'] / 1e7))
+        elif item['command'] == RTL:
+            points.append(HOME_PX)
+    return list(zip(points, points[1:]))
+
+
+def new_mission_event(vehicle, count_before: int) -> dict:
+    deadline = time.monotonic() + TIMEOUT_S
+    while time.monotonic() < deadline:
+        taken = [e for e in vehicle.events if e['event'] == 'mission']
+        if len(taken) > count_before:
+            return taken[-1]
+        time.sleep(0.05)
+    raise AssertionError('the vehicle took no new mission')
+
+
+def missions_taken(vehicle) -> int:
+    return len([e for e in vehicle.events if e['event'] == 'mission'])
+
+
+def test_in_flight_an_obstacle_re_plans_the_targets_left_onto_the_vehicle(flight):
+    flight.route_pub.publish(make_route('survey'))
+    flight.status('survey', MissionStatus.STATE_FILES_WRITTEN)
+    answer = flight.call(flight.upload, UploadMission.Request(route=make_route('survey')))
+    assert answer.error.code == ErrorCode.SUCCESS, answer.error.message
+    for _ in range(2):   # the take-off, then target 0
+        flight.vehicle.command('complete')
+        flight.vehicle.wait_for('completed')
+    flight.wait_for(lambda: any(p.mission_id == 'survey' and list(p.targets_done) == [0]
+                                for p in flight.progress), 'progress with target 0 done')
+    lat, lon = latlon(VEHICLE_PX)
+    flight.vehicle.command(f'goto {lat} {lon}')
+    flight.wait_for(lambda: flight.fixes and math.isclose(flight.fixes[-1].latitude, lat,
+                                                          abs_tol=1e-7), 'the moved vehicle')
+    before = missions_taken(flight.vehicle)
+
+    # bad input first: explicit codes, nothing sent to the vehicle
+    for request, code, words in (
+            (ReplanMission.Request(mission_id='nope', obstacles=[wall()]),
+             ErrorCode.INVALID_INPUT, 'unknown mission'),
+            (ReplanMission.Request(mission_id='survey', obstacles=[wall(math.nan)]),
+             ErrorCode.INVALID_INPUT, 'vertex 4'),
+            (ReplanMission.Request(mission_id='survey', obstacles=[GeoObstacle(
+                latitudes=[lat], longitudes=[lon], radius_m=30.0)]),
+             ErrorCode.START_OCCUPIED, 'inside new obstacle 0'),
+            (ReplanMission.Request(mission_id='survey', drop_targets=[9]),
+             ErrorCode.INVALID_INPUT, '[9]')):
+        response = flight.call(flight.replan, request)
+        assert response.error.code == code and words in response.error.message, \
+            response.error.message
+        assert not response.uploaded
+    assert missions_taken(flight.vehicle) == before
+
+    response = flight.call(flight.replan, ReplanMission.Request(mission_id='survey',
+                                                                obstacles=[wall()]))
+    assert response.error.code == ErrorCode.SUCCESS, response.error.message + flight.log()
+    assert response.uploaded and response.continue_item == 2
+    assert list(response.targets_done) == [0]
+    assert sorted(response.route.order) == [1, 2, 3]
+    assert response.route.replanned_from == 'survey'
+    new_id = response.new_mission_id
+    assert new_id and new_id != 'survey'
+    flight.status(new_id, MissionStatus.STATE_UPLOADED)
+
+    taken = new_mission_event(flight.vehicle, before)
+    assert taken['result'] == 'SUCCESS'
+    items = taken['items']
+    assert items[1]['command'] == WAYPOINT   # row 2: where the vehicle was
+    assert GEOREF.latlon_to_pixel(items[1]['x'] / 1e7, items[1]['y'] / 1e7) == \
+        pytest.approx(VEHICLE_PX, abs=0.05)
+    lines = flown_lines(items)
+    assert lines[-1][1] == HOME_PX
+    crossing = [line for line in lines if crosses(*line, WALL_PX)]
+    assert not crossing, crossing
+    positions = [GEOREF.latlon_to_pixel(i['x'] / 1e7, i['y'] / 1e7) for i in items
+                 if i['command'] == WAYPOINT]
+    for k, target in enumerate(TARGETS_PX):
+        visits = sum(math.dist(p, target) < 0.05 for p in positions)
+        assert visits == (0 if k == 0 else 1), (k, visits)
+    assert not [e for e in flight.vehicle.events if e['event'] == 'clear']
+    # PX4 numbers items from 0: row 2 is seq 1
+    flight.vehicle.wait_for('current', where=lambda e: e['seq'] == 1)
+    flight.wait_for(lambda: any(p.mission_id == new_id and p.current_seq == 2
+                                for p in flight.progress), 'progress of the new mission')
+
+
+def test_with_replan_confirm_the_new_mission_waits_for_the_operator(flight):
+    # the mission on the vehicle is the first test's re-plan: target 0 stays done
+    current = next(s.mission_id for s in reversed(flight.statuses)
+                   if s.state == MissionStatus.STATE_UPLOADED)
+    assert current != 'survey'
+    flight.set_confirm(True)
+    before = missions_taken(flight.vehicle)
+    response = flight.call(flight.replan, ReplanMission.Request(mission_id=current,
+                                                                drop_targets=[2]))
+    assert response.error.code == ErrorCode.SUCCESS, response.error.message
+    assert not response.uploaded and response.continue_item == 2
+    assert sorted(response.route.order) == [1, 3]
+    written = flight.status(response.new_mission_id, MissionStatus.STATE_FILES_WRITTEN)
+    assert os.path.exists(written.plan_file)
+    time.sleep(1.0)
+    assert missions_taken(flight.vehicle) == before, 'nothing goes to the vehicle unasked'
+
+    answer = flight.call(flight.upload, UploadMission.Request(
+        route=response.route, current_item=response.continue_item))
+    assert answer.error.code == ErrorCode.SUCCESS, answer.error.message
+    assert 'current' in answer.error.message
+    taken = new_mission_event(flight.vehicle, before)
+    positions = [GEOREF.latlon_to_pixel(i['x'] / 1e7, i['y'] / 1e7) for i in taken['items']
+                 if i['command'] == WAYPOINT]
+    assert not any(math.dist(p, TARGETS_PX[2]) < 0.05 for p in positions)
+    flight.vehicle.wait_for('current', where=lambda e: e['seq'] == 1)
