@@ -3,7 +3,8 @@ the MAVSDK vehicle in another. A mission is uploaded, the vehicle steps through 
 target and moves on, an obstacle comes in on `mission/replan`: the vehicle then holds the new
 mission (its lines clear of the obstacle, the done target not in it, every other one once) with
 the item after its take-off current, or, with replan_confirm, nothing changes on the vehicle
-until the operator uploads the written mission."""
+until the operator uploads the written mission (the bridge auto-uploads routes, but never a
+re-planned one)."""
 import math
 import os
 import signal
@@ -92,8 +93,8 @@ class Flight:
         roots = f'output_roots:=["{tmp}"]'
         params = {
             'bridge': [f'connection_url:={self.vehicle.url}', roots, 'firmware:=px4',
-                       'upload_fence:=false', 'link_timeout_s:=1.5', 'item_timeout_s:=0.5',
-                       'retries:=2'],
+                       'upload_fence:=false', 'auto_upload:=true', 'link_timeout_s:=1.5',
+                       'item_timeout_s:=0.5', 'retries:=2'],
             'mission': [roots]}
         modules = {'bridge': 'vlpa_bridge.bridge_node', 'mission': 'vlpa_bringup.mission_node'}
         self.processes = {}
@@ -287,6 +288,10 @@ def test_with_replan_confirm_the_new_mission_waits_for_the_operator(flight):
     time.sleep(1.0)
     assert missions_taken(flight.vehicle) == before, 'nothing goes to the vehicle unasked'
 
+    past = flight.call(flight.upload, UploadMission.Request(route=response.route,
+                                                            current_item=99))
+    assert past.error.code == ErrorCode.INVALID_INPUT and 'rows 1..' in past.error.message
+    assert missions_taken(flight.vehicle) == before
     answer = flight.call(flight.upload, UploadMission.Request(
         route=response.route, current_item=response.continue_item))
     assert answer.error.code == ErrorCode.SUCCESS, answer.error.message
