@@ -301,3 +301,25 @@ def test_with_replan_confirm_the_new_mission_waits_for_the_operator(flight):
                  if i['command'] == WAYPOINT]
     assert not any(math.dist(p, TARGETS_PX[2]) < 0.05 for p in positions)
     flight.vehicle.wait_for('current', where=lambda e: e['seq'] == 1)
+
+
+def vlpa(flight, *args):
+    return subprocess.run([sys.executable, '-m', 'vlpa_bringup.cli', 'replan', '--namespace',
+                           flight.namespace, *args], capture_output=True, text=True, timeout=120)
+
+
+def test_the_replan_command_takes_the_flying_mission_and_says_what_it_did(flight):
+    lat, lon = latlon((350.0, 470.0))
+    run = vlpa(flight, '--circle', f'{lat},{lon},20')   # replan_confirm is still set
+    assert run.returncode == 0, run.stdout + run.stderr + flight.log()
+    assert 're-planned as' in run.stdout and 'written, not uploaded' in run.stdout
+    flight.set_confirm(False)
+    before = missions_taken(flight.vehicle)
+    run = vlpa(flight, '--drop', '1')
+    assert run.returncode == 0, run.stdout + run.stderr + flight.log()
+    assert 'targets [3] from the vehicle' in run.stdout and 'goes on at row 2' in run.stdout
+    new_mission_event(flight.vehicle, before)
+    bad = vlpa(flight, '--polygon', f'{lat},{lon} {lat},{lon}')
+    assert bad.returncode == 1 and 'INVALID_INPUT' in bad.stderr and '2 vertices' in bad.stderr
+    unreadable = vlpa(flight, '--circle', 'north')
+    assert unreadable.returncode == 2 and 'LAT,LON,RADIUS_M' in unreadable.stderr

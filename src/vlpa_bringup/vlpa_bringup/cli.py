@@ -7,6 +7,8 @@
     vlpa replay BAG [--topics TOPIC ...] [--namespace NS] [--rate R]
     vlpa upload FILE.plan|FILE.waypoints --connection URL
     vlpa watch [--namespace NS] [--count N] [--timeout S]
+    vlpa replan [--mission ID] [--circle LAT,LON,R ...] [--polygon "LAT,LON ..." ...]
+                [--drop I ...] [--namespace NS]
     vlpa bench planning|perception|paper|soak|area [...]
 """
 import argparse
@@ -110,6 +112,11 @@ def cmd_watch(args) -> int:
     return watch_main(args, _stop_event())
 
 
+def cmd_replan(args) -> int:
+    from vlpa_bringup.replan_client import main as replan_main
+    return replan_main(args, _stop_event())
+
+
 def cmd_bench(args) -> int:
     try:
         module = importlib.import_module(f'vlpa_bringup.bench.{args.name}')
@@ -191,6 +198,23 @@ def build_parser() -> argparse.ArgumentParser:
     watch.add_argument('--timeout', type=float, default=0.0,
                        help='stop after this many seconds (0: never)')
     watch.set_defaults(func=cmd_watch)
+    replan = sub.add_parser('replan', help='re-plan the mission in flight around new obstacles '
+                            '(or without some targets): from the vehicle, through the running '
+                            'graph, uploaded unless the mission node\'s replan_confirm is set')
+    replan.add_argument('--mission', default='', help='the mission the vehicle flies (default: '
+                        'the one the bridge reports progress of)')
+    replan.add_argument('--circle', action='append', default=[], metavar='LAT,LON,RADIUS_M',
+                        help='a new circular obstacle (repeatable)')
+    replan.add_argument('--polygon', action='append', default=[],
+                        metavar='"LAT,LON LAT,LON LAT,LON ..."',
+                        help='a new polygonal obstacle, 3 or more vertices (repeatable)')
+    replan.add_argument('--drop', action='append', type=int, default=[], metavar='INDEX',
+                        help='a target (its index in the route\'s targets) to visit no more '
+                        '(repeatable)')
+    replan.add_argument('--namespace', default='/vlpa', help='namespace of the graph (/vlpa)')
+    replan.add_argument('--timeout', type=float, default=120.0,
+                        help='seconds to wait for the answer')
+    replan.set_defaults(func=cmd_replan)
     bench = sub.add_parser('bench', help='benchmarks: planning, perception, paper, soak, area')
     bench.add_argument('name')
     bench.add_argument('rest', nargs=argparse.REMAINDER)
