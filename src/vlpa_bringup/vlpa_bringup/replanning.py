@@ -13,7 +13,7 @@ from vlpa_planning.conversions import (error, fill_route_geometry, georef_from_m
                                        obstacle_grid, pointed_object, route_from)
 from vlpa_planning.errors import PlanningCode, PlanningError
 from vlpa_planning.geo_obstacles import contains, outline_latlon
-from vlpa_planning.planner import replan_route
+from vlpa_planning.planner import orbit_conflicts, replan_route
 
 # The waypoints row a re-planned mission continues from: row 1 is its take-off at home (kept,
 # so the mission is whole on its own), row 2 the waypoint where the vehicle was.
@@ -92,6 +92,11 @@ def _replan(route, new, done, drop, obstacles, position, cell_px, margin_m,
             target.x, target.y = (float(v) for v in planned)
             target.latitude, target.longitude = georef.pixel_to_latlon(*planned)
     fill_route_geometry(new, result.legs, georef)
+    radius = route.options.orbit_radius_m
+    if route.options.fly_around and radius > 0:
+        new.warnings.extend(f'target {new.order[k]}: its {radius:g} m orbit crosses an obstacle '
+                            'or its safety margin'
+                            for k in orbit_conflicts(grid, result.targets_px, radius))
     dropped = sorted(set(drop) - set(done))
     new.warnings.append(f're-planned from mission {route.mission_id} at the vehicle '
                         f'({position[0]:.6f}, {position[1]:.6f}): targets {sorted(done)} done'
