@@ -41,7 +41,7 @@ NODES = (
              publishes=('mission/status', 'mission/progress', 'vehicle/fix', 'vehicle/home',
                         'vehicle/state')),
     NodeSpec('mission', 'vlpa_bringup.mission_node',
-             publishes=('mission_request', 'mission/active')),
+             publishes=('mission_request', 'mission/active', 'route/refined')),
 )
 
 
