@@ -101,13 +101,18 @@ def ahead(route: Route, done: set, radius_px: float):
 
 
 def step_past_first_target(vehicle: Vehicle, watch: Watcher, mission_id: str) -> set:
+    """Complete item after item, each once its progress came back, until a target is done."""
+    reached = -1
     for _ in range(60):
-        progress = watch.progress
-        if progress is not None and progress.mission_id == mission_id and progress.targets_done:
-            return set(progress.targets_done)
         vehicle.command('complete')
         vehicle.wait_for('completed')
-        time.sleep(0.1)
+        progress = watch.wait(lambda: watch.progress if watch.progress is not None and
+                              watch.progress.mission_id == mission_id and
+                              watch.progress.last_reached_seq > reached else None,
+                              f'progress past row {reached}')
+        reached = progress.last_reached_seq
+        if progress.targets_done:
+            return set(progress.targets_done)
     raise SystemExit('no target done after 60 items')
 
 
