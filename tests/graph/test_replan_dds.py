@@ -146,13 +146,20 @@ class Flight:
                                            and s.state == state), None),
                              f'status {state} of {mission_id}')
 
-    def set_confirm(self, value: bool) -> None:
+    def set_parameter(self, name: str, value: ParameterValue) -> None:
         client = self.node.create_client(SetParameters, 'mission/set_parameters')
         response = self.call(client, SetParameters.Request(parameters=[Parameter(
-            name='replan_confirm', value=ParameterValue(type=ParameterType.PARAMETER_BOOL,
-                                                        bool_value=value))]))
+            name=name, value=value)]))
         assert response.results[0].successful
         self.node.destroy_client(client)
+
+    def set_confirm(self, value: bool) -> None:
+        self.set_parameter('replan_confirm', ParameterValue(
+            type=ParameterType.PARAMETER_BOOL, bool_value=value))
+
+    def set_fix_max_age(self, seconds: float) -> None:
+        self.set_parameter('replan_fix_max_age_s', ParameterValue(
+            type=ParameterType.PARAMETER_DOUBLE, double_value=seconds))
 
     def close(self) -> None:
         self.node.destroy_node()
@@ -236,6 +243,10 @@ def test_in_flight_an_obstacle_re_plans_the_targets_left_onto_the_vehicle(flight
         assert response.error.code == code and words in response.error.message, \
             response.error.message
         assert not response.uploaded
+    flight.set_fix_max_age(0.001)
+    stale = flight.call(flight.replan, ReplanMission.Request(mission_id='survey'))
+    assert stale.error.code == ErrorCode.NOT_READY and 's old' in stale.error.message
+    flight.set_fix_max_age(3.0)
     assert missions_taken(flight.vehicle) == before
 
     response = flight.call(flight.replan, ReplanMission.Request(mission_id='survey',
@@ -276,6 +287,9 @@ def test_with_replan_confirm_the_new_mission_waits_for_the_operator(flight):
     current = next(s.mission_id for s in reversed(flight.statuses)
                    if s.state == MissionStatus.STATE_UPLOADED)
     assert current != 'survey'
+    replaced = flight.call(flight.replan, ReplanMission.Request(mission_id='survey'))
+    assert replaced.error.code == ErrorCode.NOT_READY and \
+        f'reports progress of {current}' in replaced.error.message
     flight.set_confirm(True)
     before = missions_taken(flight.vehicle)
     response = flight.call(flight.replan, ReplanMission.Request(mission_id=current,
