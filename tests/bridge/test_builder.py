@@ -1,6 +1,7 @@
 """Mission building: structure per instruction, explicit frames, limits as errors."""
 
 import math
+from dataclasses import replace
 
 import pytest
 from geographiclib.geodesic import Geodesic
@@ -256,3 +257,24 @@ def test_geofence_from_bounds():
     with pytest.raises(BridgeError) as error:
         geofence_from_bounds(42.9, -85.5, 43.0, -85.4)
     assert error.value.code == BridgeCode.INVALID_INPUT
+
+
+def test_each_orbit_flies_its_own_radius_and_zero_flies_over():
+    options = MissionOptions(fly_around=True, orbit_radius_m=25.0)
+    mission = build_mission(HOME, ROUTE, [1, 3], options, orbit_radii_m=[12.5, 0.0])
+    assert commands(mission) == [MAV_CMD_NAV_TAKEOFF, MAV_CMD_NAV_LOITER_TURNS,
+                                 MAV_CMD_NAV_WAYPOINT, MAV_CMD_NAV_WAYPOINT,
+                                 MAV_CMD_NAV_WAYPOINT, MAV_CMD_NAV_LAND]
+    assert mission.items[1].params[2] == 12.5
+    assert (mission.items[3].lat, mission.items[3].lon) == TARGET_B   # flown over
+    assert mission.target_items == (1, 3)
+    px4 = build_mission(HOME, ROUTE, [1, 3], replace(options, firmware='px4'),
+                        orbit_radii_m=[12.5, 0.0])
+    circle = px4.items[1:2 + ORBIT_WAYPOINTS_PER_TURN]
+    for item in circle:
+        distance = Geodesic.WGS84.Inverse(*TARGET_A, item.lat, item.lon)['s12']
+        assert distance == pytest.approx(12.5, abs=0.05)   # a spherical Earth there
+    for radii in ([30.0, 10.0], [-1.0, 10.0], [math.nan, 10.0], [10.0]):
+        with pytest.raises(BridgeError) as err:
+            build_mission(HOME, ROUTE, [1, 3], options, orbit_radii_m=radii)
+        assert err.value.code == BridgeCode.INVALID_INPUT

@@ -62,14 +62,16 @@ def test_the_new_route_flies_from_the_vehicle_what_is_left_and_keeps_everything_
     assert list(old.order) == [0, 1, 2, 3] and len(old.obstacles) == 0, 'the old route stays'
 
 
-def test_an_orbit_the_new_obstacle_crosses_is_named():
+def test_an_orbit_the_new_obstacle_crosses_is_flown_smaller_and_named():
     old = route()
     old.options.fly_around, old.options.orbit_radius_m = True, 30.0
     near = (TARGETS_PX[2][0], TARGETS_PX[2][1] - 25.0)   # 25 px: ~34 m north of target 2
     new = run(old, done=[0], obstacles=[circle(near, 12.0)])
     assert new.error.code == ErrorCode.SUCCESS, new.error.message
-    assert [w for w in new.warnings if 'orbit' in w] == \
-        ['target 2: its 30 m orbit crosses an obstacle or its safety margin']
+    [warning] = [w for w in new.warnings if 'orbit' in w]
+    assert warning.startswith('target 2 ') and 'its 30 m orbit would cross' in warning
+    radii = dict(zip(new.order, new.orbit_radii_m))
+    assert 0.0 <= radii[2] < 30.0 and all(radii[i] == 30.0 for i in radii if i != 2)
 
 
 def test_targets_left_out_before_stay_out_and_an_open_mission_ends_at_its_last_target():

@@ -362,7 +362,7 @@ def test_get_plan_from_another_process(nodes):
     node.destroy_client(client)
 
 
-def test_orbits_crossing_an_obstacle_are_named_in_warnings(nodes):
+def test_orbits_crossing_an_obstacle_are_flown_smaller_and_named_in_warnings(nodes):
     node, scene_pub, _procs, _logs = nodes
     # About 1.5 m/px: target 0 is ~105 m from BLOCK's corner, the others 160 m and more.
     orbit = MissionOptions(altitude_m=100.0, return_home=True, fly_around=True,
@@ -375,8 +375,13 @@ def test_orbits_crossing_an_obstacle_are_named_in_warnings(nodes):
     orbit_warnings = [w for w in refined.warnings if 'orbit' in w]
     assert len(orbit_warnings) == 1 and orbit_warnings[0].startswith('target 0 '), \
         refined.warnings
-    assert not [w for w in plain.warnings if 'orbit' in w]
+    assert 'orbit would cross an obstacle or its safety margin: orbited at' in orbit_warnings[0]
+    assert not [w for w in plain.warnings if 'orbit' in w] and not plain.orbit_radii_m
     assert refined.options.orbit_radius_m == 120.0
+    radii = dict(zip(refined.order, refined.orbit_radii_m))
+    # target 0 about 105 m from the block, whose 5 m margin counts: a smaller circle
+    assert 10.0 <= radii[0] < 100.0 and f'orbited at {radii[0]:.1f} m' in orbit_warnings[0]
+    assert all(radius == 120.0 for i, radius in radii.items() if i != 0)
     assert _xy(refined.path.poses) == _xy(plain.path.poses)
 
 

@@ -30,11 +30,11 @@ def test_orbit_near_a_lake_conflicts_and_clear_or_enclosing_orbits_do_not():
                                        metres_per_px=MPP)
     beside = (250.0, 340.0)          # 50 px below the lake's edge, about 73 m (+5 m margin)
     centre_free = (400.0, 400.0)
-    assert planner.orbit_conflicts(grid, [beside], 60.0) == []
-    assert planner.orbit_conflicts(grid, [beside], 80.0) == [0]
+    assert not grid.circle_touches_obstacle(*beside, 60.0)
+    assert grid.circle_touches_obstacle(*beside, 80.0)
     # An orbit that encloses the whole lake does not cross it.
-    assert planner.orbit_conflicts(grid, [beside], 250.0) == []
-    assert planner.orbit_conflicts(grid, [centre_free, beside, centre_free], 80.0) == [1]
+    assert not grid.circle_touches_obstacle(*beside, 250.0)
+    assert not grid.circle_touches_obstacle(*centre_free, 80.0)
 
 
 @pytest.mark.parametrize('seed', range(6))
@@ -47,7 +47,7 @@ def test_exact_orbit_check_agrees_with_dense_sampling(seed):
         x, y = rng.random(2) * (200, 150)
         radius = float(rng.uniform(2.0, 60.0))
         gap = _sampled_gap(grid, x, y, radius)
-        hit = planner.orbit_conflicts(grid, [(x, y)], radius) == [0]
+        hit = grid.circle_touches_obstacle(x, y, radius)
         if gap == 0.0:
             assert hit, (x, y, radius)
             decided += 1
@@ -61,5 +61,25 @@ def test_bad_orbit_radius_is_rejected():
     grid = ObstacleGrid(np.zeros((4, 4), bool), 5.0, 20, 20)
     for radius in (0.0, -3.0, math.nan):
         with pytest.raises(PlanningError) as err:
-            planner.orbit_conflicts(grid, [(5.0, 5.0)], radius)
+            planner.fit_orbits(grid, [(5.0, 5.0)], radius, 1.0)
         assert err.value.code == PlanningCode.INVALID_INPUT
+
+
+def test_an_orbit_crossing_a_lake_is_fitted_smaller_and_clear_or_flown_over():
+    grid = ObstacleGrid.from_obstacles(512, 512, 5.0, discs=[(250, 250, 40)], margin_m=5.0,
+                                       metres_per_px=MPP)
+    beside = (250.0, 340.0)      # about 73 m below the lake's edge, its margin 5 m more
+    close = (250.0, 297.0)       # about 10 m below it: no orbit of 10 m or more is clear
+    free = (400.0, 420.0)
+    fit = planner.fit_orbits(grid, [free, beside, close], 80.0, 10.0)
+    assert fit.changed == (1, 2)
+    assert fit.radii[0] == 80.0
+    fitted = fit.radii[1]
+    assert 60.0 <= fitted < 80.0
+    # the fitted circle is clear by dense sampling; the next larger one the search tried is not
+    assert _sampled_gap(grid, *beside, fitted) > 0.0
+    assert _sampled_gap(grid, *beside, fitted + 80.0 / 16) == 0.0
+    assert fit.radii[2] == 0.0, 'no clear orbit of at least 10 m: flown over'
+    with pytest.raises(PlanningError) as err:
+        planner.fit_orbits(grid, [free], 80.0, 0.0)
+    assert err.value.code == PlanningCode.INVALID_INPUT

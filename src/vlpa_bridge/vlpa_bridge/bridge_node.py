@@ -34,8 +34,8 @@ from sensor_msgs.msg import NavSatFix, NavSatStatus
 from vlpa_interfaces.msg import (ErrorCode, HomePosition, MissionOptions, MissionProgress,
                                  MissionStatus, Route, VehicleState)
 from vlpa_interfaces.srv import ClearMission, StartMission, UploadMission
-from vlpa_planning.conversions import (error, flight_limit, path_to_latlon, returns_home,
-                                       sortie_path, sortie_ranges)
+from vlpa_planning.conversions import (error, flight_limit, orbit_radii, path_to_latlon,
+                                       returns_home, sortie_path, sortie_ranges)
 from vlpa_planning.errors import PlanningError
 from vlpa_planning.ros_common import LATCHED, PipelineSubscription, spin
 
@@ -232,20 +232,21 @@ class BridgeNode(Node):
         fence = geofence_from_bounds(g.nw_lat, g.nw_lon, g.se_lat, g.se_lon,
                                      self.get_parameter('fence_margin_m').value)
         missions = []
-        for k in range(len(sortie_ranges(route))):
+        radii = orbit_radii(route)
+        for k, (first, end) in enumerate(sortie_ranges(route)):
             poses, targets = sortie_path(route, k)
             try:
                 route_latlon = path_to_latlon(Path(poses=poses), home)
             except PlanningError as exc:
                 raise BridgeError(BridgeCode.INVALID_INPUT, f'bad route: {exc.message}') from exc
             try:
-                mission = build_mission(home, route_latlon, targets, build_options)
+                mission = build_mission(home, route_latlon, targets, build_options,
+                                        radii[first:end])
                 check_inside_fence(mission, fence)
             except BridgeError as exc:
                 if len(sortie_ranges(route)) == 1:
                     raise
                 raise BridgeError(exc.code, f'sortie {k + 1}: {exc.message}') from exc
-            first, end = sortie_ranges(route)[k]
             missions.append(replace(mission, fence=(fence,),
                                     target_ids=tuple(route.order[first:end])))
         return missions

@@ -169,16 +169,28 @@ def _same_place(a: tuple[float, float], b: tuple[float, float]) -> bool:
 
 
 def build_mission(home_latlon: tuple[float, float], route_latlon: Sequence[tuple[float, float]],
-                  target_route_indices: Sequence[int], options: MissionOptions) -> Mission:
+                  target_route_indices: Sequence[int], options: MissionOptions,
+                  orbit_radii_m: Sequence[float] | None = None) -> Mission:
     """The mission flying `route_latlon` (home first and, when returning, last, optional).
 
     Take-off at home to the take-off altitude; every route vertex is a waypoint, except the
     vertices listed in `target_route_indices`, which become an orbit when `options.fly_around`
     (NAV_LOITER_TURNS; on PX4 waypoints on the circle, see orbit_waypoints) and a waypoint
-    otherwise; then the ending described on MissionOptions.
+    otherwise; then the ending described on MissionOptions. `orbit_radii_m`, one per target
+    index, gives each orbit its own radius (0: that target is flown over); None: the options'.
     Raises BridgeError (INVALID_INPUT, LIMIT_VIOLATION) instead of building a bad mission.
     """
     _check_options(options)
+    if orbit_radii_m is None:
+        orbit_radii_m = [options.orbit_radius_m] * len(target_route_indices)
+    if len(orbit_radii_m) != len(target_route_indices):
+        raise _invalid(f'{len(orbit_radii_m)} orbit radii for {len(target_route_indices)} '
+                       'targets')
+    for radius in orbit_radii_m:
+        if not (math.isfinite(radius) and 0.0 <= radius <= options.orbit_radius_m):
+            raise _invalid(f'orbit radius {radius} m: must lie in 0..{options.orbit_radius_m} m '
+                           '(the mission\'s orbit radius)')
+    radius_at = dict(zip(target_route_indices, (float(r) for r in orbit_radii_m)))
     check_latlon(*home_latlon, what='home')
     if len(route_latlon) == 0:
         raise _invalid('empty route: nothing to fly')
@@ -212,15 +224,15 @@ def build_mission(home_latlon: tuple[float, float], route_latlon: Sequence[tuple
     item_of_vertex = {}
     for i in range(first, len(route)):
         lat, lon = route[i]
-        if i in targets and options.fly_around and options.firmware == 'px4':
+        orbit = i in targets and options.fly_around and radius_at[i] > 0
+        if orbit and options.firmware == 'px4':
             approach = route[i - 1] if i > 0 else home
             items.extend(MissionItem(MAV_CMD_NAV_WAYPOINT, frame, *point, alt,
                                      (0.0, 0.0, 0.0, _KEEP_YAW))
-                         for point in orbit_waypoints((lat, lon), approach,
-                                                      options.orbit_radius_m,
+                         for point in orbit_waypoints((lat, lon), approach, radius_at[i],
                                                       options.orbit_turns))
-        elif i in targets and options.fly_around:
-            params = (float(options.orbit_turns), 0.0, float(options.orbit_radius_m), 0.0)
+        elif orbit:
+            params = (float(options.orbit_turns), 0.0, radius_at[i], 0.0)
             items.append(MissionItem(MAV_CMD_NAV_LOITER_TURNS, frame, lat, lon, alt, params))
         else:
             items.append(MissionItem(MAV_CMD_NAV_WAYPOINT, frame, lat, lon, alt,

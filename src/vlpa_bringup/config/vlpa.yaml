@@ -8,6 +8,9 @@
     safety_margin_m: 5.0
     # Shared by the pointing node (regions) and the planners (obstacles known only as points).
     obstacle_radius_px: 28.0
+    # The A* node and re-planning: an orbit crossing an obstacle is flown smaller, down to
+    # this (m), or its target flown over. Fixed wings: set their loiter radius.
+    min_orbit_radius_m: 10.0
     # The mission node and the bridge write mission folders only under these (read at start;
     # `vlpa up --output-root DIR` sets them). Unset: vlpa_out in the graph's start directory,
     # and the system temp directory.

@@ -36,7 +36,8 @@ from vlpa_interfaces.srv import ReplanMission, UploadMission
 from vlpa_planning.conversions import error
 from vlpa_planning.errors import PlanningError
 from vlpa_planning.planner import warm_up
-from vlpa_planning.ros_common import LATCHED, declare_grid_parameters, spin
+from vlpa_planning.ros_common import (LATCHED, declare_grid_parameters, declare_orbit_parameter,
+                                      spin)
 
 from vlpa_bringup.home_source import Home, HomeError, resolve_home
 from vlpa_bringup.replanning import CONTINUE_ROW, replan, vehicle_position
@@ -94,6 +95,7 @@ class MissionNode(Node):
             description='mission/replan refuses a vehicle/fix older than this (NOT_READY), '
                         'seconds'))
         declare_grid_parameters(self)  # mission/replan plans on the planners' grid
+        declare_orbit_parameter(self)
         warm_up()
         self._group = ReentrantCallbackGroup()
         self._answers: dict[str, dict] = {}
@@ -446,7 +448,7 @@ class MissionNode(Node):
         new = replan(route, progress.targets_done, request.drop_targets, request.obstacles,
                      position, uuid.uuid4().hex[:12], self.get_clock().now().to_msg(),
                      get('cell_size_px').value, get('safety_margin_m').value,
-                     get('obstacle_radius_px').value)
+                     get('obstacle_radius_px').value, get('min_orbit_radius_m').value)
         response.route = new
         if new.error.code != ErrorCode.SUCCESS:
             response.error = new.error

@@ -9,11 +9,13 @@ import time
 
 from sensor_msgs.msg import NavSatFix, NavSatStatus
 from vlpa_interfaces.msg import ErrorCode, Route
-from vlpa_planning.conversions import (error, fill_route_geometry, georef_from_msg,
-                                       obstacle_grid, pointed_object, route_from)
+from vlpa_planning.conversions import (MIN_ORBIT_RADIUS_M, error, fill_route_geometry,
+                                       georef_from_msg, obstacle_grid, pointed_object,
+                                       route_from)
 from vlpa_planning.errors import PlanningCode, PlanningError
 from vlpa_planning.geo_obstacles import contains, outline_latlon
-from vlpa_planning.planner import orbit_conflicts, replan_route
+from vlpa_planning.orbits import fit_route_orbits
+from vlpa_planning.planner import replan_route
 
 # The waypoints row a re-planned mission continues from: row 1 is its take-off at home (kept,
 # so the mission is whole on its own), row 2 the waypoint where the vehicle was.
@@ -33,12 +35,15 @@ def vehicle_position(fix: NavSatFix | None) -> tuple[float, float]:
 
 
 def replan(route: Route, done, drop, obstacles, position: tuple[float, float], new_id: str,
-           stamp, cell_px: float, margin_m: float, obstacle_radius_px: float) -> Route:
+           stamp, cell_px: float, margin_m: float, obstacle_radius_px: float,
+           min_orbit_radius_m: float = MIN_ORBIT_RADIUS_M) -> Route:
     """The re-planned Route (its error says whether it worked) of `route`, flown by the vehicle
     now at `position` (lat, lon) with the targets `done` (indices into route.targets) done,
-    `drop` no longer wanted and `obstacles` (GeoObstacle messages) new. Its targets keep their
-    indices; `replanned_from` names `route`; its files go to a replan_<id> folder inside the
-    route's. A mission of several sorties is INVALID_INPUT (not re-planned yet)."""
+    `drop` no longer wanted and `obstacles` (GeoObstacle messages) new; orbits crossing an
+    obstacle are flown smaller, down to `min_orbit_radius_m`, or their targets flown over. Its
+    targets keep their indices; `replanned_from` names `route`; its files go to a replan_<id>
+    folder inside the route's. A mission of several sorties is INVALID_INPUT (not re-planned
+    yet)."""
     started = time.perf_counter()
     new = route_from(route, error(), stamp)
     new.mission_id, new.replanned_from, new.closed = new_id, route.mission_id, route.closed
@@ -47,7 +52,7 @@ def replan(route: Route, done, drop, obstacles, position: tuple[float, float], n
         new.output_dir = os.path.join(route.output_dir, f'replan_{new_id}')
     try:
         _replan(route, new, done, drop, obstacles, position, cell_px, margin_m,
-                obstacle_radius_px)
+                obstacle_radius_px, min_orbit_radius_m)
     except PlanningError as exc:
         new.error = error(exc.code, exc.message)
     new.planning_time_s = time.perf_counter() - started
@@ -55,7 +60,7 @@ def replan(route: Route, done, drop, obstacles, position: tuple[float, float], n
 
 
 def _replan(route, new, done, drop, obstacles, position, cell_px, margin_m,
-            obstacle_radius_px) -> None:
+            obstacle_radius_px, min_orbit_radius_m) -> None:
     if len(route.sortie_starts) > 1:
         raise PlanningError(PlanningCode.INVALID_INPUT, f'mission {route.mission_id} flies '
                             f'{len(route.sortie_starts)} sorties: re-planning one of several '
@@ -91,12 +96,8 @@ def _replan(route, new, done, drop, obstacles, position, cell_px, margin_m,
         if (target.x, target.y) != tuple(planned):
             target.x, target.y = (float(v) for v in planned)
             target.latitude, target.longitude = georef.pixel_to_latlon(*planned)
+    fit_route_orbits(new, grid, result.targets_px, min_orbit_radius_m)
     fill_route_geometry(new, result.legs, georef)
-    radius = route.options.orbit_radius_m
-    if route.options.fly_around and radius > 0:
-        new.warnings.extend(f'target {new.order[k]}: its {radius:g} m orbit crosses an obstacle '
-                            'or its safety margin'
-                            for k in orbit_conflicts(grid, result.targets_px, radius))
     dropped = sorted(set(drop) - set(done))
     new.warnings.append(f're-planned from mission {route.mission_id} at the vehicle '
                         f'({position[0]:.6f}, {position[1]:.6f}): targets {sorted(done)} done'

@@ -9,8 +9,8 @@ from vlpa_bridge.qgc_files import atomic_write
 from vlpa_perception.errors import PerceptionError
 from vlpa_perception.raster import read_image
 from vlpa_perception.ros_image import image_from_msg
-from vlpa_planning.conversions import (georef_from_msg, path_to_pixels, region_of, sortie_path,
-                                       sortie_ranges)
+from vlpa_planning.conversions import (georef_from_msg, orbit_radii, path_to_pixels,
+                                       region_of, sortie_path, sortie_ranges)
 
 SCALE = 2  # the picture is drawn at twice the tile's size, so labels stay readable
 _HOME = (60, 200, 60)
@@ -120,11 +120,11 @@ def draw_route(tile_bgr: np.ndarray, scene, ordered, refined) -> np.ndarray:
                           color, width, cv2.LINE_AA)
     mx, my = georef.metres_per_pixel()
     metres_per_px = 0.5 * (mx + my)
-    if refined.options.fly_around:
-        radius = int(round(refined.options.orbit_radius_m / metres_per_px * SCALE))
-        for index in refined.order:
+    for index, radius_m in zip(refined.order, orbit_radii(refined)):
+        if radius_m > 0:
             target = refined.targets[index]
-            cv2.circle(img, _pt(target.x, target.y), radius, _TARGET, 1, cv2.LINE_AA)
+            cv2.circle(img, _pt(target.x, target.y), int(round(radius_m / metres_per_px * SCALE)),
+                       _TARGET, 1, cv2.LINE_AA)
     hx, hy = georef.latlon_to_pixel(*home)
     cv2.circle(img, _pt(hx, hy), 12, _HOME, -1, cv2.LINE_AA)
     _label(img, 'H', (_pt(hx, hy)[0] - 7, _pt(hx, hy)[1] + 7), 0.6)

@@ -26,6 +26,9 @@ float64[] sortie_lengths_m   # per sortie, what max_flight_m bounds: its legs (a
                              # straight in route/ordered, flown in route/refined) plus its orbits
                              # (2 pi r x turns per target when options.fly_around)
 float64 planning_time_s      # time this stage took
+float64[] orbit_radii_m       # with options.fly_around: each visited target's orbit radius (entry
+                             # k for order[k]): the options' radius where its circle is clear of
+                             # obstacles, smaller where not, 0: flown over; empty: the options'
 MissionOptions options
 string output_dir
 string replanned_from        # the mission this route re-plans in flight (mission/replan): it

@@ -5,9 +5,10 @@ for one flight), `grid` and `markers` (RViz; all latched), and `plan_path`
 Every leg of the ordered route is replaced by an 8-connected A* path, shortened by line of sight,
 on the obstacle grid (vlpa_planning.planner). A leg that cannot be planned fails the route with
 NO_VALID_PATH naming the target: no leg is ever dropped. When the mission orbits its targets
-(options.fly_around), a warning names each target whose orbit crosses an obstacle. With a flight
-limit (options.max_flight_m) each sortie is refined and measured as flown (true WGS-84 legs plus
-its orbits); one over the limit is cut into more sorties in its order, so none flies over it.
+(options.fly_around), an orbit whose circle would cross an obstacle is flown smaller, or the
+target is flown over (route.orbit_radii_m), and a warning names it. With a flight limit
+(options.max_flight_m) each sortie is refined and measured as flown (true WGS-84 legs plus its
+orbits); one over the limit is cut into more sorties in its order, so none flies over it.
 """
 import time
 
@@ -24,10 +25,10 @@ from vlpa_planning.conversions import (MAP_FRAME, error, fill_route_geometry, fl
                                        visit_length)
 from vlpa_planning.errors import PlanningError
 from vlpa_planning.markers import route_markers
-from vlpa_planning.planner import (orbit_conflicts, plan_leg, refine_route, refine_sorties,
-                                   warm_up)
+from vlpa_planning.orbits import fit_route_orbits
+from vlpa_planning.planner import plan_leg, refine_route, refine_sorties, warm_up
 from vlpa_planning.ros_common import (LATCHED, PipelineSubscription, declare_grid_parameters,
-                                      grid_of, spin, stage_error)
+                                      declare_orbit_parameter, grid_of, spin, stage_error)
 
 
 def occupancy_msg(grid, home_px, stamp) -> OccupancyGrid:
@@ -45,22 +46,6 @@ def occupancy_msg(grid, home_px, stamp) -> OccupancyGrid:
     return msg
 
 
-def orbit_warnings(ordered: Route, grid, visited_px) -> list[str]:
-    """One warning per target whose fly-around orbit touches an obstacle (the route stands and
-    the radius is kept: the operator decides). `visited_px`: targets in visiting order."""
-    radius = ordered.options.orbit_radius_m
-    if not ordered.options.fly_around or radius <= 0:
-        return []
-    warnings = []
-    for k in orbit_conflicts(grid, visited_px, radius):
-        i = ordered.order[k]
-        target = ordered.targets[i]
-        warnings.append(f'target {i} ({target.label}) at ({target.latitude:.6f}, '
-                        f'{target.longitude:.6f}): its {radius:g} m orbit crosses an obstacle '
-                        'or its safety margin')
-    return warnings
-
-
 class AstarNode(Node):
 
     def __init__(self):
@@ -69,6 +54,7 @@ class AstarNode(Node):
         warm_up()
         self.declare_parameter('smooth', True, ParameterDescriptor(
             description='Shorten A* paths by line of sight (any-angle), collision-free'))
+        declare_orbit_parameter(self)
         self._latest = None  # (route, grid, georef) of the last refined mission, for plan_path
         # the input before the outputs: a client that sees them and publishes is live input
         self._input = PipelineSubscription(self, Route, 'route/ordered', self._on_ordered)
@@ -106,8 +92,9 @@ class AstarNode(Node):
             route.warnings.extend(result.warnings)
             route.error = error(result.code, result.message)
             if result.code == ErrorCode.SUCCESS:
+                fit_route_orbits(route, grid, result.targets_px,
+                                 self.get_parameter('min_orbit_radius_m').value)
                 fill_route_geometry(route, result.legs, georef, result.sortie_starts)
-                route.warnings.extend(orbit_warnings(ordered, grid, result.targets_px))
                 planned = (grid, georef, home_px)
         except Exception as exc:  # every failure becomes the route's code, none kills the node
             route.error = stage_error(self, ordered.mission_id, 'refinement', exc)

@@ -61,6 +61,22 @@ def flight_limit(options: MissionOptions) -> float:
     return limit
 
 
+# The default smallest orbit radius, m: a multicopter's; fixed wings need their loiter radius.
+MIN_ORBIT_RADIUS_M = 10.0
+
+
+def orbit_radii(route) -> list[float]:
+    """The orbit radius of each visited target (entry k for route.order[k]): the route's own
+    orbit_radii_m where the astar node fitted them, else the options' radius; 0 where a target
+    is flown over, and everywhere without fly_around."""
+    options = route.options
+    if not options.fly_around or options.orbit_radius_m <= 0:
+        return [0.0] * len(route.order)
+    if len(route.orbit_radii_m) == len(route.order):
+        return [float(r) for r in route.orbit_radii_m]
+    return [float(options.orbit_radius_m)] * len(route.order)
+
+
 def visit_length(options: MissionOptions) -> float:
     """What flying at one target adds to a flight: its orbit when fly_around (as the bridge
     flies it: orbit_turns, 0 meaning 1), else nothing."""
@@ -167,7 +183,7 @@ def pixel_path_length_m(points_px, georef: AnyGeoReference) -> float:
 def fill_route_geometry(route, legs_px, georef: AnyGeoReference,
                         sortie_starts=(0,)) -> None:
     """Set route.path, target_pose_index, leg_lengths_m, length_m and the sortie fields from
-    pixel legs (route.order and route.closed set).
+    pixel legs (route.order, route.closed and, when fitted, route.orbit_radii_m set).
 
     Sortie k holds the targets from sortie_starts[k] of route.order on; `legs_px` are its legs
     after the previous sortie's: home -> its first target, ..., its last -> home when closed.
@@ -176,7 +192,8 @@ def fill_route_geometry(route, legs_px, georef: AnyGeoReference,
     home = (route.home.latitude, route.home.longitude)
     route.sortie_starts = [int(s) for s in sortie_starts]
     legs = iter(legs_px)
-    visit = visit_length(route.options)
+    turns = route.options.orbit_turns or 1.0
+    visits = [orbit_length(r, turns) if r > 0 else 0.0 for r in orbit_radii(route)]
     points, target_index, lengths, pose_starts, sortie_lengths = [], [], [], [], []
     for first, end in sortie_ranges(route):
         pose_starts.append(max(len(points) - 1, 0))
@@ -188,7 +205,7 @@ def fill_route_geometry(route, legs_px, georef: AnyGeoReference,
                 target_index.append(len(points) - 1)
             lengths.append(pixel_path_length_m(leg, georef))
             flown += lengths[-1]
-        sortie_lengths.append(flown + (end - first) * visit)
+        sortie_lengths.append(flown + sum(visits[first:end]))
     route.path = path_from_pixels(points, georef, home, route.options.altitude_m,
                                   route.header.stamp)
     route.target_pose_index = target_index

@@ -13,7 +13,7 @@ from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker, MarkerArray
 from vlpa_interfaces.msg import Route
 
-from vlpa_planning.conversions import MAP_FRAME, region_of
+from vlpa_planning.conversions import MAP_FRAME, orbit_radii, region_of
 from vlpa_planning.geo import AnyGeoReference, LocalFrame
 
 _TARGET = ColorRGBA(r=1.0, g=0.55, b=0.0, a=1.0)
@@ -49,13 +49,14 @@ def route_markers(route: Route, georef: AnyGeoReference, obstacle_radius_px: flo
         markers.append(marker)
         return marker
 
+    radii = orbit_radii(route)
     for number, pose_index in enumerate(route.target_pose_index, start=1):
         centre = route.path.poses[pose_index].pose.position
         add('targets', Marker.SPHERE, _TARGET).pose.position = centre
         label = add('targets', Marker.TEXT_VIEW_FACING, _WHITE, text=str(number))
         label.pose.position = Point(x=centre.x, y=centre.y, z=centre.z + 2.0 * size)
-        radius = route.options.orbit_radius_m
-        if route.options.fly_around and radius > 0:
+        radius = radii[number - 1]
+        if radius > 0:
             add('orbits', Marker.LINE_STRIP, _ORBIT,
                 points=_circle(centre.x, centre.y, centre.z, radius)).scale.x = 0.3 * size
     for obstacle in route.obstacles:

@@ -497,15 +497,35 @@ def refine_sorties(home_px, ordered_targets_px, sortie_starts: Sequence[int],
                         tuple(pts), tuple(warnings), tuple(cuts), tuple(sortie_lengths))
 
 
-def orbit_conflicts(grid: ObstacleGrid, centres_px, radius: float) -> list[int]:
-    """Indices of the centres whose orbit (a circle of ground radius `radius`, the grid's
-    units: metres with a geo-referenced grid) touches an occupied cell of `grid`, the safety
-    margin included. Legs may avoid an obstacle that the orbit around their target crosses."""
-    radius = float(radius)
+@dataclass(frozen=True)
+class OrbitFit:
+    """radii: per centre, the orbit radius to fly (the asked one where its circle is clear, a
+    smaller clear one where not, 0: flown over, no circle of at least the minimum is clear);
+    changed: the indices whose radius is not the asked one."""
+
+    radii: tuple[float, ...]
+    changed: tuple[int, ...]
+
+
+def fit_orbits(grid: ObstacleGrid, centres_px, radius: float, min_radius: float) -> OrbitFit:
+    """Orbits that stay clear of the grid's obstacles (their safety margin included): at each
+    centre the largest radius in radius, radius - step, ... down to `min_radius` (step: 1/16 of
+    the radius, at least 0.5) whose circle touches no occupied cell, else 0 (fly over the
+    centre, which targets always leave free). Radii in the grid's units (metres)."""
+    radius, min_radius = float(radius), float(min_radius)
     if not (math.isfinite(radius) and radius > 0):
         raise PlanningError(PlanningCode.INVALID_INPUT, f'orbit radius {radius} is not positive')
-    centres = [_point(c, f'orbit centre {i}') for i, c in enumerate(centres_px)]
-    return [i for i, (x, y) in enumerate(centres) if grid.circle_touches_obstacle(x, y, radius)]
+    if not (math.isfinite(min_radius) and 0 < min_radius):
+        raise PlanningError(PlanningCode.INVALID_INPUT,
+                            f'minimum orbit radius {min_radius} is not positive')
+    step = max(radius / 16.0, 0.5)
+    smaller = max(0, int((radius - min_radius) / step + 1e-9))
+    tries = [radius - k * step for k in range(smaller + 1)]
+    radii = []
+    for i, centre in enumerate(centres_px):
+        x, y = _point(centre, f'orbit centre {i}')
+        radii.append(next((r for r in tries if not grid.circle_touches_obstacle(x, y, r)), 0.0))
+    return OrbitFit(tuple(radii), tuple(i for i, r in enumerate(radii) if r != radius))
 
 
 def plan_route(home_px, targets_px, grid: ObstacleGrid, closed: bool, smooth: bool = True,

@@ -16,7 +16,7 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
 from vlpa_interfaces.msg import ActiveMissions, ErrorCode
 
-from vlpa_planning.conversions import error, obstacle_grid
+from vlpa_planning.conversions import MIN_ORBIT_RADIUS_M, error, obstacle_grid
 from vlpa_planning.errors import PlanningError
 from vlpa_planning.inflight import RUN, InFlightGate
 
@@ -152,6 +152,15 @@ def declare_grid_parameters(node: Node) -> None:
     node.declare_parameter('obstacle_radius_px', 28.0, ParameterDescriptor(
         description='Radius of an obstacle known only as a point (no region), pixels',
         floating_point_range=[FloatingPointRange(from_value=1.0, to_value=500.0)]))
+
+
+def declare_orbit_parameter(node: Node) -> None:
+    """min_orbit_radius_m, shared by the A* node and the mission node's re-planning."""
+    node.declare_parameter('min_orbit_radius_m', MIN_ORBIT_RADIUS_M, ParameterDescriptor(
+        description='Smallest orbit radius the vehicle flies, m: an orbit whose circle would '
+                    'cross an obstacle is flown smaller, down to this, or its target is flown '
+                    'over (fixed wings: their loiter radius)',
+        floating_point_range=[FloatingPointRange(from_value=0.5, to_value=1000.0)]))
 
 
 def grid_of(node: Node, msg):
