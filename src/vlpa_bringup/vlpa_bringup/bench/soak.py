@@ -12,7 +12,6 @@ missions also fill the allocator and the DDS history, which is bounded).
 import argparse
 import os
 import platform
-import statistics
 import threading
 import time
 import uuid
@@ -127,9 +126,9 @@ def main(argv=None):
     print(f'{"mission":>6} ' + ' '.join(f'{spec.name:>9}' for spec in PLANNING_NODES))
     result = soak(args.missions, args.every, args.tiles, args.timeout_s, args.startup_s)
     steady = result['missions'][1:]
-    latency = statistics.median(result['latency_s']) * 1e3
-    print(f'{args.missions} missions, {result["failed"]} failed routes, median '
-          f'{latency:.0f} ms scene -> route/refined')
+    p50, p99 = np.percentile(result['latency_s'], [50, 99]) * 1e3
+    print(f'{args.missions} missions, {result["failed"]} failed routes, scene -> '
+          f'route/refined p50 {p50:.0f} ms, p99 {p99:.0f} ms')
     for name, rss in result['rss'].items():
         print(f'{name}: {rss[0]:.1f} -> {rss[-1]:.1f} MB, growth '
               f'{growth_per_100(steady, rss[1:]):+.2f} MB per 100 missions '
