@@ -101,6 +101,7 @@ def assert_collision_free(route: Route) -> None:
 
 def test_plan_upload_and_verify_on_the_vehicle(graph, vehicle, tmp_path):
     namespace, _folder, log = graph
+    uploads_before = sum(e['event'] == 'mission' for e in vehicle.events)
     run = plan(namespace, tmp_path / 'out', EXAMPLE['instruction'], TILE, '--upload')
     assert run.returncode == 0, run.stdout + run.stderr + log.read_text()
     # Live feedback is an action's feedback topic: shown as it comes, in order, but under load
@@ -117,7 +118,12 @@ def test_plan_upload_and_verify_on_the_vehicle(graph, vehicle, tmp_path):
     items = plan_json['mission']['items']
     loader = mavwp.MAVWPLoader()
     assert loader.load(str(out / 'mission.waypoints')) == len(items) + 1
-    received = vehicle.wait_for('mission', timeout=10.0)
+    # this test's upload, not one an earlier test left on the vehicle's event stream
+    deadline = time.monotonic() + 10.0
+    while sum(e['event'] == 'mission' for e in vehicle.events) <= uploads_before:
+        assert time.monotonic() < deadline, 'the vehicle reported no new mission'
+        time.sleep(0.05)
+    received = [e for e in vehicle.events if e['event'] == 'mission'][-1]
     assert received['result'] == 'SUCCESS'
     flight = [i for i in received['items'] if i['seq'] > 0]  # ArduPilot: seq 0 is home
     assert [i['command'] for i in flight] == [it['command'] for it in items]

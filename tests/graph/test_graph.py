@@ -6,7 +6,10 @@ result with a nav_msgs/Path; supervision restarts a killed node; SIGTERM leaves 
 import json
 import os
 import signal
+import subprocess
+import sys
 import time
+import uuid
 
 import numpy as np
 import pytest
@@ -16,7 +19,8 @@ from vlpa_interfaces.action import PlanMission
 from vlpa_interfaces.msg import ErrorCode
 from vlpa_interfaces.srv import ParseInstruction
 
-from graph_helpers import PAPER_INSTRUCTION, alive, call, children, goal_for, plan, running_graph
+from graph_helpers import (PAPER_INSTRUCTION, alive, call, children, goal_for, plan,
+                           running_graph, wait_for_log)
 from raster_helpers import UTM16N, pyproj_latlon, write_geotiff
 from vlpa_bringup.graph import NODES
 from vlpa_perception.synthetic import make_tile
@@ -171,9 +175,19 @@ def test_a_killed_node_is_restarted_and_serves_again(graph):
     assert 'exited with code -9' in log.read_text()
 
 
-def test_sigterm_stops_everything_within_10_s(graph):
-    """Every node stops on the supervisor's SIGINT, none needs a SIGTERM or SIGKILL."""
-    _ns, _node, up, log = graph
+def test_sigterm_stops_everything_within_10_s(tmp_path):
+    """Every node stops on the supervisor's SIGINT, none needs a SIGTERM or SIGKILL. A graph of
+    its own: the module's serves the other tests, in whatever order they run."""
+    log = tmp_path / 'up.log'
+    with open(log, 'w') as out:
+        up = subprocess.Popen([sys.executable, '-m', 'vlpa_bringup.cli', 'up', '--namespace',
+                               f'/vlpa_t{uuid.uuid4().hex[:6]}'],
+                              stdout=out, stderr=subprocess.STDOUT)
+    try:
+        wait_for_log(up, log, 'vlpa up: ready', 120)
+    except BaseException:
+        up.kill()
+        raise
     pids = list(children(up.pid))
     assert len(pids) == len(NODES)
     up.send_signal(signal.SIGTERM)

@@ -53,16 +53,18 @@ def test_a_flight_limit_gives_complete_sortie_files_within_it(graph, tmp_path):
         visited += sortie['targets']
     assert sorted(visited) == list(range(summary['targets_found']))
     assert visited == list(route.order)
-    # the path topic (latched) shows the first sortie, home to home
+    # the path topic (latched) shows the first sortie, home to home: this mission's path is
+    # the one stamped as its route (the topic keeps earlier missions' too)
     paths = []
     subscription = node.create_subscription(Path, 'path', paths.append, LATCHED)
     for _ in range(100):
-        if paths:
+        if any(p.header.stamp == route.path.header.stamp for p in paths):
             break
         rclpy.spin_once(node, timeout_sec=0.1)
     node.destroy_subscription(subscription)
+    ours = [p for p in paths if p.header.stamp == route.path.header.stamp]
     first = [(p.pose.position.x, p.pose.position.y) for p in sortie_path(route, 0)[0]]
-    assert paths and [(p.pose.position.x, p.pose.position.y) for p in paths[-1].poses] == first
+    assert ours and [(p.pose.position.x, p.pose.position.y) for p in ours[-1].poses] == first
     assert first[0] == first[-1] and len(first) < len(route.path.poses)
     assert sorted(str(p) for p in result.output_files) == sorted(
         [str(out / f'mission_{k}.{ext}') for k in range(1, count + 1)

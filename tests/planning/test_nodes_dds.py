@@ -335,9 +335,10 @@ def _pose(xy) -> PoseStamped:
 def test_get_plan_from_another_process(nodes):
     node, scene_pub, _procs, _logs = nodes
     scene_pub.publish(_scene('for_get_plan', TARGETS, [BLOCK]))
-    _route(node, 'route/refined', 'for_get_plan')
+    refined = _route(node, 'route/refined', 'for_get_plan')
     grids = _Inbox(node, OccupancyGrid, 'grid')
-    grid = grids.wait_for(lambda m: True, 'grid')
+    # this mission's grid (stamped as its route), not an earlier one still latched
+    grid = grids.wait_for(lambda m: m.header.stamp == refined.header.stamp, 'its grid')
     grids.close()
     client = node.create_client(GetPlan, 'plan_path')
     assert client.wait_for_service(timeout_sec=TIMEOUT_S), 'plan_path not served'
