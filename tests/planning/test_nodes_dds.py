@@ -198,8 +198,9 @@ def test_scene_in_latched_route_path_and_grid_out_for_late_joiners(nodes):
     ordered = _route(node, 'route/ordered', 'good')
     refined = _route(node, 'route/refined', 'good')
     paths, grids = _Inbox(node, PathMsg, 'path'), _Inbox(node, OccupancyGrid, 'grid')
-    path = paths.wait_for(lambda m: True, 'path')
-    grid = grids.wait_for(lambda m: True, 'grid')
+    # this mission's (stamped as its route), not an earlier one still latched
+    path = paths.wait_for(lambda m: m.header.stamp == refined.path.header.stamp, 'its path')
+    grid = grids.wait_for(lambda m: m.header.stamp == refined.header.stamp, 'its grid')
 
     for route in (ordered, refined):
         assert route.error.code == ErrorCode.SUCCESS, route.error.message
@@ -234,7 +235,8 @@ def test_rviz_markers_show_the_numbered_targets_obstacles_and_fence(nodes):
     refined = _route(node, 'route/refined', 'marked')
     inbox = _Inbox(node, MarkerArray, 'markers')
     try:
-        markers = inbox.wait_for(lambda m: len(m.markers) > 1, 'markers').markers
+        markers = inbox.wait_for(lambda m: len(m.markers) > 1 and m.markers[-1].header.stamp
+                                 == refined.header.stamp, 'its markers').markers
     finally:
         inbox.close()
     assert markers[0].action == Marker.DELETEALL
