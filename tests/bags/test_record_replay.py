@@ -176,8 +176,11 @@ def test_sigkill_mid_burst_leaves_a_readable_bag_and_a_restart_continues_it(tmp_
             assert sum(1 for _ in reader.messages()) == len(messages)
         second = recorder(namespace, bag)
         publisher.wait_for('burst done', timeout=60)
+        # Usually seconds; seen once to take over 20 s in a full run (likely: the publisher
+        # still held the SIGKILLed recorder's participant, whose Fast DDS lease is 20 s).
         _wait_for_file(bag / 'killed_1.mcap', lambda topics: {
-            f'{namespace}/{t}' for t in ('mission/status', 'mission_request', 'path')} <= topics)
+            f'{namespace}/{t}' for t in ('mission/status', 'mission_request', 'path')} <= topics,
+            timeout=60.0)
         assert second.interrupt() == 0, '\n'.join(second.output())
     finally:
         for rec in (first, second):
