@@ -176,59 +176,14 @@ class Flight:
 
 
 @pytest.fixture(scope='module')
-def ros():
+def flight(tmp_path_factory):
     rclpy.init()
-    yield
-    rclpy.shutdown()
-
-
-@pytest.fixture
-def flight(ros, tmp_path):
-    """Fresh nodes and vehicle per test: each flies its own mission, in any order."""
-    flight = Flight(tmp_path)
+    flight = Flight(tmp_path_factory.mktemp('replan'))
     try:
         yield flight
     finally:
         flight.close()
-
-
-def fly_survey(flight) -> tuple[float, float]:
-    """Upload 'survey', fly its take-off and target 0, move the vehicle to VEHICLE_PX; its
-    (lat, lon)."""
-    flight.route_pub.publish(make_route('survey'))
-    flight.status('survey', MissionStatus.STATE_FILES_WRITTEN)
-    answer = flight.call(flight.upload, UploadMission.Request(route=make_route('survey')))
-    assert answer.error.code == ErrorCode.SUCCESS, answer.error.message
-    for _ in range(2):   # the take-off, then target 0
-        flight.vehicle.command('complete')
-        flight.vehicle.wait_for('completed')
-    flight.wait_for(lambda: any(p.mission_id == 'survey' and list(p.targets_done) == [0]
-                                for p in flight.progress), 'progress with target 0 done')
-    lat, lon = latlon(VEHICLE_PX)
-    flight.vehicle.command(f'goto {lat} {lon}')
-    flight.wait_for(lambda: flight.fixes and math.isclose(flight.fixes[-1].latitude, lat,
-                                                          abs_tol=1e-7), 'the moved vehicle')
-    return lat, lon
-
-
-def fly_a_replan(flight) -> str:
-    """fly_survey, then re-plan it around the wall onto the vehicle; the new mission's id,
-    once the bridge reports its progress."""
-    fly_survey(flight)
-    # the mission node hears mission/progress on its own subscription, a little after ours
-    deadline = time.monotonic() + TIMEOUT_S
-    while True:
-        response = flight.call(flight.replan, ReplanMission.Request(mission_id='survey',
-                                                                    obstacles=[wall()]))
-        if response.error.code != ErrorCode.NOT_READY or time.monotonic() > deadline:
-            break
-        rclpy.spin_once(flight.node, timeout_sec=0.2)
-    assert response.error.code == ErrorCode.SUCCESS, response.error.message + flight.log()
-    new_id = response.new_mission_id
-    flight.status(new_id, MissionStatus.STATE_UPLOADED)
-    flight.wait_for(lambda: any(p.mission_id == new_id for p in flight.progress),
-                    'progress of the new mission')
-    return new_id
+        rclpy.shutdown()
 
 
 def flown_lines(items):
@@ -258,7 +213,19 @@ def missions_taken(vehicle) -> int:
 
 
 def test_in_flight_an_obstacle_re_plans_the_targets_left_onto_the_vehicle(flight):
-    lat, lon = fly_survey(flight)
+    flight.route_pub.publish(make_route('survey'))
+    flight.status('survey', MissionStatus.STATE_FILES_WRITTEN)
+    answer = flight.call(flight.upload, UploadMission.Request(route=make_route('survey')))
+    assert answer.error.code == ErrorCode.SUCCESS, answer.error.message
+    for _ in range(2):   # the take-off, then target 0
+        flight.vehicle.command('complete')
+        flight.vehicle.wait_for('completed')
+    flight.wait_for(lambda: any(p.mission_id == 'survey' and list(p.targets_done) == [0]
+                                for p in flight.progress), 'progress with target 0 done')
+    lat, lon = latlon(VEHICLE_PX)
+    flight.vehicle.command(f'goto {lat} {lon}')
+    flight.wait_for(lambda: flight.fixes and math.isclose(flight.fixes[-1].latitude, lat,
+                                                          abs_tol=1e-7), 'the moved vehicle')
     before = missions_taken(flight.vehicle)
 
     # bad input first: explicit codes, nothing sent to the vehicle
@@ -316,8 +283,10 @@ def test_in_flight_an_obstacle_re_plans_the_targets_left_onto_the_vehicle(flight
 
 
 def test_with_replan_confirm_the_new_mission_waits_for_the_operator(flight):
-    # the mission on the vehicle is a re-plan of 'survey': target 0 stays done
-    current = fly_a_replan(flight)
+    # the mission on the vehicle is the first test's re-plan: target 0 stays done
+    current = next(s.mission_id for s in reversed(flight.statuses)
+                   if s.state == MissionStatus.STATE_UPLOADED)
+    assert current != 'survey'
     replaced = flight.call(flight.replan, ReplanMission.Request(mission_id='survey'))
     assert replaced.error.code == ErrorCode.NOT_READY and \
         f'reports progress of {current}' in replaced.error.message
@@ -354,17 +323,15 @@ def vlpa(flight, *args):
 
 
 def test_the_replan_command_takes_the_flying_mission_and_says_what_it_did(flight):
-    fly_a_replan(flight)
-    flight.set_confirm(True)
     lat, lon = latlon((350.0, 470.0))
-    run = vlpa(flight, '--circle', f'{lat},{lon},20')
+    run = vlpa(flight, '--circle', f'{lat},{lon},20')   # replan_confirm is still set
     assert run.returncode == 0, run.stdout + run.stderr + flight.log()
     assert 're-planned as' in run.stdout and 'written, not uploaded' in run.stdout
     flight.set_confirm(False)
     before = missions_taken(flight.vehicle)
     run = vlpa(flight, '--drop', '1')
     assert run.returncode == 0, run.stdout + run.stderr + flight.log()
-    assert 'targets [2, 3] from the vehicle' in run.stdout and 'goes on at row 2' in run.stdout
+    assert 'targets [3] from the vehicle' in run.stdout and 'goes on at row 2' in run.stdout
     new_mission_event(flight.vehicle, before)
     bad = vlpa(flight, '--polygon', f'{lat},{lon} {lat},{lon}')
     assert bad.returncode == 1 and 'INVALID_INPUT' in bad.stderr and '2 vertices' in bad.stderr
