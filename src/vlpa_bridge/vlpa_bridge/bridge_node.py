@@ -161,7 +161,8 @@ class BridgeNode(Node):
         self._progress_sent = 0.0
         self._vehicle_state = VehicleState()
         self._status_pub = self.create_publisher(MissionStatus, 'mission/status', LATCHED)
-        self._progress_pub = self.create_publisher(MissionProgress, 'mission/progress', 10)
+        # latched: a node that joins mid-flight (the mission node's re-planning) gets the latest
+        self._progress_pub = self.create_publisher(MissionProgress, 'mission/progress', LATCHED)
         self._fix_pub = self.create_publisher(NavSatFix, 'vehicle/fix', qos_profile_sensor_data)
         self._home_pub = self.create_publisher(HomePosition, 'vehicle/home', LATCHED)
         self._state_pub = self.create_publisher(VehicleState, 'vehicle/state', LATCHED)

@@ -118,7 +118,7 @@ class MissionNode(Node):
         self._replanning = threading.Lock()
         self._route_pub = self.create_publisher(Route, 'route/refined', LATCHED)
         self.create_subscription(MissionProgress, 'mission/progress',
-                                 lambda msg: setattr(self, '_progress', msg), 10,
+                                 lambda msg: setattr(self, '_progress', msg), LATCHED,
                                  callback_group=self._group)
         self.create_subscription(
             NavSatFix, 'vehicle/fix',
