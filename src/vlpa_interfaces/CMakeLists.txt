@@ -22,6 +22,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/HomePosition.msg"
   "msg/VehicleState.msg"
   "msg/GeoObstacle.msg"
+  "msg/StageProgress.msg"
   "srv/PointObjects.srv"
   "srv/ParseInstruction.srv"
   "srv/OrderWaypoints.srv"

@@ -33,7 +33,7 @@ class NodeSpec:
 
 
 NODES = (
-    NodeSpec('pointing', 'vlpa_perception.pointing_node', publishes=('scene',)),
+    NodeSpec('pointing', 'vlpa_perception.pointing_node', publishes=('scene', 'scene/progress')),
     NodeSpec('tsp', 'vlpa_planning.tsp_node', publishes=('route/ordered',)),
     NodeSpec('astar', 'vlpa_planning.astar_node',
              publishes=('route/refined', 'path', 'grid', 'markers')),

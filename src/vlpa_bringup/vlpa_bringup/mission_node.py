@@ -31,7 +31,7 @@ from vlpa_bridge.output_roots import default_roots, resolve_output_dir
 from sensor_msgs.msg import NavSatFix
 from vlpa_interfaces.action import PlanMission
 from vlpa_interfaces.msg import (ActiveMissions, ErrorCode, HomePosition, MissionProgress,
-                                 MissionRequest, MissionStatus, Route, Scene)
+                                 MissionRequest, MissionStatus, Route, Scene, StageProgress)
 from vlpa_interfaces.srv import ReplanMission, UploadMission
 from vlpa_planning.conversions import error
 from vlpa_planning.errors import PlanningError
@@ -51,6 +51,9 @@ _CANCELED_IN_QUEUE = 'canceled while queued'
 # (topic key, stage name, progress once that stage has answered)
 STAGES = (('scene', 'perception', 0.3), ('ordered', 'ordering', 0.5),
           ('refined', 'refinement', 0.7), ('status', 'mission', 0.85))
+# The progress a stage's own reports (scene/progress) move through.
+_STAGE_SPAN = {'perception': (0.0, 0.3)}
+_PROGRESS_QOS = 10
 
 
 @dataclass
@@ -61,6 +64,7 @@ class _Run:
     started: float
     stage: str = 'perception'
     progress: float = 0.0
+    heard: float = 0.0  # when the running stage last told its progress (monotonic)
 
 
 class MissionNode(Node):
@@ -68,7 +72,9 @@ class MissionNode(Node):
     def __init__(self):
         super().__init__('mission')
         self.declare_parameter('stage_timeout_s', 180.0, ParameterDescriptor(
-            description='Longest wait for one stage of the pipeline before TIMEOUT, seconds'))
+            description='Longest wait for one stage of the pipeline before TIMEOUT, seconds, '
+                        'counted again from each progress the stage tells (a large area\'s '
+                        'windows): a stage stalls when it is silent this long'))
         self.declare_parameter('mission_timeout_s', 900.0, ParameterDescriptor(
             description='Longest a whole goal may take from its start (queueing excluded), '
                         'seconds: the stage running then answers TIMEOUT'))
@@ -110,6 +116,8 @@ class MissionNode(Node):
                                  ('status', 'mission/status', MissionStatus)):
             self.create_subscription(kind, topic, lambda msg, key=key: self._on_answer(key, msg),
                                      LATCHED, callback_group=self._group)
+        self.create_subscription(StageProgress, 'scene/progress', self._on_stage_progress,
+                                 _PROGRESS_QOS, callback_group=self._group)
         self._upload = self.create_client(UploadMission, 'mission/upload',
                                           callback_group=self._group)
         self._routes: OrderedDict[str, Route] = OrderedDict()  # refined, by mission id
@@ -253,19 +261,35 @@ class MissionNode(Node):
             msg.header.stamp = self.get_clock().now().to_msg()
             self._active_pub.publish(msg)
 
-    def _wait(self, run: _Run, key: str, timeout_s: float):
-        return self._wait_answer(run.mission_id, key, timeout_s,
-                                 lambda: run.handle.is_cancel_requested)
+    def _on_stage_progress(self, msg: StageProgress) -> None:
+        with self._cond:
+            run = self._running.get(msg.mission_id)
+        if run is None or run.stage != msg.stage or not msg.total:
+            return
+        run.heard = time.monotonic()
+        start, end = _STAGE_SPAN[msg.stage]
+        self._feedback(run, msg.stage, start + (end - start) * min(msg.done / msg.total, 1.0),
+                       f'{msg.stage}: {msg.message}')
 
-    def _wait_answer(self, mission_id: str, key: str, timeout_s: float, canceled):
+    def _wait(self, run: _Run, key: str, timeout_s: float, latest: float):
+        """As _wait_answer, the stage's silence counted from its latest progress, never past
+        `latest` (monotonic)."""
+        run.heard = time.monotonic()
+        return self._wait_answer(run.mission_id, key, timeout_s,
+                                 lambda: run.handle.is_cancel_requested,
+                                 lambda: min(run.heard + timeout_s, latest))
+
+    def _wait_answer(self, mission_id: str, key: str, timeout_s: float, canceled,
+                     deadline=None):
         """The stage answer `key` of a mission in _answers; 'canceled' when canceled() or the
-        node stops first, None after timeout_s."""
-        deadline = time.monotonic() + timeout_s
+        node stops first, None after timeout_s (or at `deadline()`, monotonic, when given)."""
+        until = time.monotonic() + timeout_s
+        deadline = deadline or (lambda: until)
         with self._cond:
             while key not in self._answers[mission_id]:
                 if canceled() or self._stopping or not rclpy.ok():
                     return 'canceled'
-                left = deadline - time.monotonic()
+                left = deadline() - time.monotonic()
                 if left <= 0:
                     return None
                 self._cond.wait(min(left, 0.1))
@@ -317,17 +341,15 @@ class MissionNode(Node):
         stage_start = run.started
         for key, name, progress in STAGES:
             run.stage = name
-            left = run.started + mission_timeout - time.monotonic()
-            timeout = min(stage_timeout, left)
-            answer = self._wait(run, key, timeout)
+            answer = self._wait(run, key, stage_timeout, run.started + mission_timeout)
             if answer == 'canceled':
                 why = 'the mission node is shutting down' if self._stopping else 'canceled'
                 return self._finish(run, result, name, error(
                     ErrorCode.CANCELED, f'{why} during {name}'))
             if answer is None:
-                why = f'no {name} answer within {stage_timeout:g} s (stage_timeout_s)' \
-                    if timeout == stage_timeout else \
-                    f'the mission took longer than {mission_timeout:g} s (mission_timeout_s)'
+                why = f'the mission took longer than {mission_timeout:g} s (mission_timeout_s)' \
+                    if time.monotonic() >= run.started + mission_timeout else \
+                    f'no {name} answer or progress within {stage_timeout:g} s (stage_timeout_s)'
                 return self._finish(run, result, name, error(ErrorCode.TIMEOUT, why))
             answers[key] = answer
             now = time.monotonic()

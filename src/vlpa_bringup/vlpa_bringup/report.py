@@ -7,12 +7,13 @@ import numpy as np
 from nav_msgs.msg import Path
 from vlpa_bridge.qgc_files import atomic_write
 from vlpa_perception.errors import PerceptionError
-from vlpa_perception.raster import read_image
+from vlpa_perception.raster import read_overview
 from vlpa_perception.ros_image import image_from_msg
 from vlpa_planning.conversions import (georef_from_msg, orbit_radii, path_to_pixels,
                                        region_of, sortie_path, sortie_ranges)
 
-SCALE = 2  # the picture is drawn at twice the tile's size, so labels stay readable
+SCALE = 2  # a tile is drawn at twice its size, so labels stay readable
+MAX_PICTURE_PX = 4096  # an area's picture: at most this a side, drawn from a shrunk read
 _HOME = (60, 200, 60)
 _TARGET = (0, 215, 255)
 _OBSTACLE = (60, 60, 230)
@@ -26,9 +27,10 @@ _ROW = 24
 
 
 def _tile(goal) -> np.ndarray:
+    """The goal's image, shrunk to at most MAX_PICTURE_PX a side (a file as it is read)."""
     if goal.image_path:
         try:
-            rgb = read_image(goal.image_path)[0]
+            rgb = read_overview(goal.image_path, MAX_PICTURE_PX)
         except PerceptionError as exc:
             raise ValueError(exc.message) from exc
     else:
@@ -36,8 +38,13 @@ def _tile(goal) -> np.ndarray:
     return cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR)
 
 
-def _pt(x: float, y: float) -> tuple[int, int]:
-    return int(round(x * SCALE)), int(round(y * SCALE))
+def picture_scale(width_px: int, height_px: int) -> float:
+    """Picture pixels per image pixel: SCALE for a tile, less for an area."""
+    return min(float(SCALE), MAX_PICTURE_PX / max(width_px, height_px))
+
+
+def _pt(x: float, y: float, scale: float) -> tuple[int, int]:
+    return int(round(x * scale)), int(round(y * scale))
 
 
 def _label(img, text, org, scale=0.6, color=(255, 255, 255)):
@@ -45,12 +52,12 @@ def _label(img, text, org, scale=0.6, color=(255, 255, 255)):
     cv2.putText(img, text, org, _FONT, scale, color, 1, cv2.LINE_AA)
 
 
-def _scale_bar(metres_per_px: float, tile_width_px: int) -> tuple[str, int]:
+def _scale_bar(metres_per_px: float, tile_width_px: int, scale: float) -> tuple[str, int]:
     """A round length near a fifth of the tile's width: its label and its length in pixels."""
     target = 0.2 * tile_width_px * metres_per_px
     bar_m = 10 ** math.floor(math.log10(target))
     bar_m *= 5 if target / bar_m >= 5 else 2 if target / bar_m >= 2 else 1
-    return f'{bar_m:.0f} m', int(round(bar_m / metres_per_px * SCALE))
+    return f'{bar_m:.0f} m', int(round(bar_m / metres_per_px * scale))
 
 
 def _legend_rows(fly_around: bool, sortie_lengths_m=()):
@@ -66,10 +73,10 @@ def _legend_rows(fly_around: bool, sortie_lengths_m=()):
     return rows
 
 
-def _band_below(width: int, metres_per_px: float, tile_width_px: int,
+def _band_below(width: int, metres_per_px: float, tile_width_px: int, scale: float,
                 fly_around: bool, sortie_lengths_m=()) -> np.ndarray:
     """The strip under the tile: scale bar, then the legend, wrapped to the width."""
-    bar_text, bar_px = _scale_bar(metres_per_px, tile_width_px)
+    bar_text, bar_px = _scale_bar(metres_per_px, tile_width_px, scale)
     places, line = [], 0
     x = 20 + bar_px + 8 + cv2.getTextSize(bar_text, _FONT, 0.55, 1)[0][0] + 30
     for color, thickness, text in _legend_rows(fly_around, sortie_lengths_m):
@@ -94,43 +101,47 @@ def _band_below(width: int, metres_per_px: float, tile_width_px: int,
 
 
 def draw_route(tile_bgr: np.ndarray, scene, ordered, refined) -> np.ndarray:
-    """The tile with obstacles, the TSP order, the A* path (each sortie in its own colour),
-    home and numbered targets; the title above it and the scale bar and legend below, so they
-    hide nothing."""
+    """The tile (or a shrunk copy of it) with obstacles, the TSP order, the A* path (each
+    sortie in its own colour), home and numbered targets, at `picture_scale`; the title above
+    it and the scale bar and legend below, so they hide nothing."""
     georef = georef_from_msg(refined.georef)
     home = (refined.home.latitude, refined.home.longitude)
-    img = cv2.resize(tile_bgr, None, fx=SCALE, fy=SCALE, interpolation=cv2.INTER_CUBIC)
+    scale = picture_scale(georef.width_px, georef.height_px)
+    size = (int(round(georef.width_px * scale)), int(round(georef.height_px * scale)))
+    img = cv2.resize(tile_bgr, size, interpolation=cv2.INTER_CUBIC
+                     if size[0] > tile_bgr.shape[1] else cv2.INTER_AREA)
     shade = img.copy()
     for obstacle in scene.obstacles:
         region = region_of(obstacle)
         if len(region) >= 3:
-            poly = np.array([_pt(x, y) for x, y in region], np.int32)
+            poly = np.array([_pt(x, y, scale) for x, y in region], np.int32)
             cv2.fillPoly(shade, [poly], _OBSTACLE)
             cv2.polylines(img, [poly], True, _OBSTACLE, 2, cv2.LINE_AA)
         else:
-            cv2.drawMarker(img, _pt(obstacle.x, obstacle.y), _OBSTACLE, cv2.MARKER_TILTED_CROSS,
-                           18, 3)
+            cv2.drawMarker(img, _pt(obstacle.x, obstacle.y, scale), _OBSTACLE,
+                           cv2.MARKER_TILTED_CROSS, 18, 3)
     img = cv2.addWeighted(shade, 0.35, img, 0.65, 0)
     flights = [Path(poses=sortie_path(refined, k)[0]) for k in range(len(sortie_ranges(refined)))]
     for path, color, width in [(ordered.path, _ORDERED, 1)] + [
             (flight, _SORTIES[k % len(_SORTIES)], 3) for k, flight in enumerate(flights)]:
         pixels = path_to_pixels(path, georef, home)
         if len(pixels) >= 2:
-            cv2.polylines(img, [np.array([_pt(x, y) for x, y in pixels], np.int32)], False,
-                          color, width, cv2.LINE_AA)
+            cv2.polylines(img, [np.array([_pt(x, y, scale) for x, y in pixels], np.int32)],
+                          False, color, width, cv2.LINE_AA)
     mx, my = georef.metres_per_pixel()
     metres_per_px = 0.5 * (mx + my)
     for index, radius_m in zip(refined.order, orbit_radii(refined)):
         if radius_m > 0:
             target = refined.targets[index]
-            cv2.circle(img, _pt(target.x, target.y), int(round(radius_m / metres_per_px * SCALE)),
-                       _TARGET, 1, cv2.LINE_AA)
+            cv2.circle(img, _pt(target.x, target.y, scale),
+                       int(round(radius_m / metres_per_px * scale)), _TARGET, 1, cv2.LINE_AA)
     hx, hy = georef.latlon_to_pixel(*home)
-    cv2.circle(img, _pt(hx, hy), 12, _HOME, -1, cv2.LINE_AA)
-    _label(img, 'H', (_pt(hx, hy)[0] - 7, _pt(hx, hy)[1] + 7), 0.6)
+    hx, hy = _pt(hx, hy, scale)
+    cv2.circle(img, (hx, hy), 12, _HOME, -1, cv2.LINE_AA)
+    _label(img, 'H', (hx - 7, hy + 7), 0.6)
     for rank, index in enumerate(refined.order, start=1):
         target = refined.targets[index]
-        centre = _pt(target.x, target.y)
+        centre = _pt(target.x, target.y, scale)
         cv2.circle(img, centre, 9, _TARGET, -1, cv2.LINE_AA)
         cv2.circle(img, centre, 9, (0, 0, 0), 1, cv2.LINE_AA)
         _label(img, str(rank), (centre[0] + 10, centre[1] - 8), 0.5)
@@ -142,7 +153,7 @@ def draw_route(tile_bgr: np.ndarray, scene, ordered, refined) -> np.ndarray:
              f'{refined.length_m / 1000.0:.3f} km ({kind})')
     top = np.zeros((_ROW + 16, img.shape[1], 3), np.uint8)
     _label(top, title, (10, 27), 0.7)
-    below = _band_below(img.shape[1], metres_per_px, tile_bgr.shape[1],
+    below = _band_below(img.shape[1], metres_per_px, georef.width_px, scale,
                         refined.options.fly_around, refined.sortie_lengths_m)
     return np.vstack([top, img, below])
 

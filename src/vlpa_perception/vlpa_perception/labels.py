@@ -19,6 +19,10 @@ class LabelInfo:
     prompt_noun: str
 
 
+# Classes that are areas rather than objects: outlined, and merged across the windows of an
+# area by their outlines (vlpa_perception.area).
+AREA_LABELS = frozenset({'water', 'road', 'forest', 'field'})
+
 VOCABULARY: tuple[LabelInfo, ...] = (
     LabelInfo('building', (
         'building', 'house', 'homes', 'barn', 'shed', 'warehouse', 'factory', 'church', 'school',

@@ -1,32 +1,38 @@
 """The pointing node: `point_objects` and `parse_instruction` services, mission_request -> scene.
 
-Thin adapter over the pure perception core (instruction parser, pointing backends, obstacle
-regions). The backend, and the LLM instruction parser where one is chosen, load once, in the
-background; until they are ready their requests are answered with NOT_READY, and after a failed
-load with BACKEND_FAILURE. No request can take the node down: failures become error codes.
+Thin adapter over the pure perception core (instruction parser, pointing backends, windows of an
+area, obstacle regions). The backend, and the LLM instruction parser where one is chosen, load
+once, in the background; until they are ready their requests are answered with NOT_READY, and
+after a failed load with BACKEND_FAILURE. An image is pointed at in windows (one for a tile),
+window by window, the requests in flight taking turns (vlpa_perception.scheduler), each
+window's end told on `scene/progress`. No request can take the node down: failures become error
+codes.
 """
-import dataclasses
+import functools
 import math
 import threading
 
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.node import Node
-from rcl_interfaces.msg import ParameterDescriptor
-from vlpa_interfaces.msg import MissionOptions, MissionRequest, Scene
+from rcl_interfaces.msg import IntegerRange, ParameterDescriptor
+from vlpa_interfaces.msg import MissionOptions, MissionRequest, Scene, StageProgress
 from vlpa_interfaces.srv import ParseInstruction, PointObjects
 from vlpa_planning.conversions import (default_home_pixel, error, georef_from_msg,
                                        georef_to_msg, pointed_object)
 from vlpa_planning.errors import PlanningError
 from vlpa_planning.ros_common import LATCHED, PipelineSubscription, spin
 
+from vlpa_perception.area import ArraySource, cut_windows, merge_windows, point_window
 from vlpa_perception.errors import PerceptionCode, PerceptionError
 from vlpa_perception.image_roots import EVERYWHERE, confine_image_path
 from vlpa_perception.instruction import parse_instruction
+from vlpa_perception.labels import AREA_LABELS
 from vlpa_perception.llm_instruction import make_instruction_parser
-from vlpa_perception.pointing import make_backend
-from vlpa_perception.raster import GEOREF_SOURCES, read_image, resolve_georef
-from vlpa_perception.regions import RegionParams, obstacle_regions
+from vlpa_perception.pointing import make_backend, validate_image
+from vlpa_perception.raster import GEOREF_SOURCES, MAX_AREA_PX, open_image, resolve_georef
+from vlpa_perception.regions import RegionParams
 from vlpa_perception.ros_image import image_from_msg
+from vlpa_perception.scheduler import Dropped, FairScheduler, Job
 
 
 _PARAMS = (
@@ -51,6 +57,14 @@ _PARAMS = (
     ('orbit_radius_m', 30.0, 'Orbit radius for "fly around" when the instruction gives none, m'),
     ('obstacle_radius_px', 28.0, 'Obstacle disc radius where no region can be grown, pixels'),
     ('image_roots', EVERYWHERE, 'Folders image_path may name (real paths); default /: any'),
+    ('window_px', 0, 'Side of the windows an image is pointed at in, pixels of the image (an '
+     'image no larger is one window); 0: what the backend sees well (classical: 1.5 km)'),
+    ('window_overlap_px', -1, 'Overlap of neighbouring windows, pixels; an object on a seam '
+     'is seen whole where it reaches less than half of it from its point; < 0: the backend\'s'),
+    ('window_workers', 1, 'Windows pointed at at once, of one request or of several (more for '
+     'a remote inference server that serves requests in parallel)'),
+    ('max_area_px', MAX_AREA_PX, 'Largest GeoTIFF, in pixels, a request may name; larger '
+     'ones are refused (BAD_IMAGE). JPEG, PNG: at most 8192 px a side'),
 )
 
 
@@ -124,14 +138,14 @@ class _Loading:
         raise PerceptionError(PerceptionCode.NOT_READY, f'{self.what} is still loading')
 
 
-_EDGE_PX = 1e-3
 NO_IMAGERY = 'no imagery'   # the obstacle label of an image's areas without data
 
 # Used once, when the backend and parser load: read-only, since changing them would not reload;
 # image_roots too, so that no DDS peer can widen what the node reads.
 _READ_AT_START = {'backend', 'model', 'device', 'dtype', 'load_in_4bit', 'allow_download',
                   'trust_remote_code', 'remote_url', 'remote_reply_format', 'detector_threshold',
-                  'instruction_parser', 'instruction_model', 'image_roots'}
+                  'instruction_parser', 'instruction_model', 'image_roots', 'window_workers'}
+_PROGRESS_QOS = 10
 
 
 class PointingNode(Node):
@@ -140,13 +154,19 @@ class PointingNode(Node):
         super().__init__('pointing')
         for name, default, description in _PARAMS:
             self.declare_parameter(name, default, ParameterDescriptor(
-                description=description, read_only=name in _READ_AT_START))
-        work = MutuallyExclusiveCallbackGroup()
+                description=description, read_only=name in _READ_AT_START,
+                integer_range=[IntegerRange(from_value=1, to_value=64)]
+                if name == 'window_workers' else []))
+        self._scheduler = FairScheduler(self.get_parameter('window_workers').value, 'pointing')
         # the input before the output: a client that sees it and publishes is live input
         self._input = PipelineSubscription(self, MissionRequest, 'mission_request',
-                                           self._on_request, callback_group=work)
+                                           self._on_request,
+                                           callback_group=MutuallyExclusiveCallbackGroup())
         self._scene_pub = self.create_publisher(Scene, 'scene', LATCHED)
-        self.create_service(PointObjects, 'point_objects', self._on_point, callback_group=work)
+        self._progress_pub = self.create_publisher(StageProgress, 'scene/progress',
+                                                   _PROGRESS_QOS)
+        self.create_service(PointObjects, 'point_objects', self._on_point,
+                            callback_group=ReentrantCallbackGroup())
         self.create_service(ParseInstruction, 'parse_instruction', self._on_parse,
                             callback_group=ReentrantCallbackGroup())
         backend = self.get_parameter('backend').value
@@ -178,63 +198,97 @@ class PointingNode(Node):
         return response
 
     def _image(self, request):
-        """The RGB tile, its geo-reference (None when neither the request nor the file gives
-        one), notes on the file and its areas without data (raster.NoData). The file's own
-        geo-reference wins; a request's georef that contradicts it is INVALID_INPUT."""
+        """The image as a source of windows, its geo-reference (None when neither the request
+        nor the file gives one), notes on the file and its areas without data (raster.NoData).
+        The file's own geo-reference wins; a request's georef that contradicts it is
+        INVALID_INPUT."""
         given = georef_from_msg(request.georef) if request.georef.width_px else None
         if request.image.width or request.image.height or request.image.data:
-            image, info = image_from_msg(request.image), None
+            source, info = ArraySource(validate_image(image_from_msg(request.image))), None
         elif request.image_path:
-            image, info = read_image(confine_image_path(
-                request.image_path, self.get_parameter('image_roots').value))
+            source, info = open_image(
+                confine_image_path(request.image_path, self.get_parameter('image_roots').value),
+                self.get_parameter('max_area_px').value)
         else:
             raise PerceptionError(PerceptionCode.BAD_IMAGE, 'neither an image nor a path given')
         if given is not None:
-            self._check_size(image, given)
+            self._check_size(source, given)
         if info is None:
-            return image, given, [], ()
-        return image, resolve_georef(given, info), list(info.notes), info.no_data
+            return source, given, [], ()
+        return source, resolve_georef(given, info), list(info.notes), info.no_data
 
     @staticmethod
-    def _check_size(image, georef) -> None:
-        if image.shape[:2] != (georef.height_px, georef.width_px):
+    def _check_size(source, georef) -> None:
+        if (source.height, source.width) != (georef.height_px, georef.width_px):
             raise PerceptionError(
                 PerceptionCode.BAD_IMAGE,
-                f'the image is {image.shape[1]}x{image.shape[0]} px but the geo-reference says '
+                f'the image is {source.width}x{source.height} px but the geo-reference says '
                 f'{georef.width_px}x{georef.height_px}')
 
-    def _objects(self, image, labels, georef, notes: list[str], obstacle_labels=()):
-        """Point at `labels`; objects of `obstacle_labels` get a region (grown or a disc).
-        What the backend could not use is appended to `notes`."""
-        h, w = image.shape[:2]
+    def _window_tasks(self, source, labels, georef, notes: list[str], region_labels):
+        """One task per window of `source`: the objects of `labels` the backend finds there
+        (area.point_window). What the backend could not use is appended to `notes`."""
+        backend = self._backend.get()
         metres_per_px = None if georef is None else \
             math.sqrt(math.prod(georef.metres_per_pixel()))
-        # A VLM may point at the far edge (100 %): keep every point on the tile's pixels.
-        found = [dataclasses.replace(o, x=min(max(o.x, 0.0), w - _EDGE_PX),
-                                     y=min(max(o.y, 0.0), h - _EDGE_PX))
-                 for o in self._backend.get().point(image, labels, notes, metres_per_px)]
-        obstacles = [o for o in found if o.label in obstacle_labels]
+        window_px, overlap_px = backend.windowing(metres_per_px)
+        window_px = self.get_parameter('window_px').value or window_px
+        overlap = self.get_parameter('window_overlap_px').value
+        overlap_px = min(overlap if overlap >= 0 else overlap_px, window_px // 2)
+        try:
+            windows = cut_windows(source.width, source.height, window_px, overlap_px)
+        except ValueError as exc:
+            raise PerceptionError(PerceptionCode.INVALID_INPUT, str(exc)) from exc
         params = RegionParams(
             fallback_radius_px=int(round(self.get_parameter('obstacle_radius_px').value)))
-        regions = {id(o): r.polygon for o, r in
-                   zip(obstacles, obstacle_regions(image, obstacles, params))} \
-            if obstacles else {}
-        objects = []
-        for obj in found:
-            region = regions.get(id(obj), obj.region)
-            objects.append(pointed_object(obj.label, obj.x, obj.y, georef, obj.score,
-                                          None if region is None else region.tolist()))
-        return objects
+        return [functools.partial(self._point_window, backend, source, window, labels,
+                                  region_labels, metres_per_px, notes, params)
+                for window in windows]
+
+    @staticmethod
+    def _point_window(backend, source, window, labels, region_labels, metres_per_px, notes,
+                      params):
+        return point_window(backend, source.read(window), window, labels, region_labels,
+                            metres_per_px, notes, params)
+
+    @staticmethod
+    def _messages(per_window, region_labels, georef):
+        return [pointed_object(o.label, o.x, o.y, georef, o.score,
+                               None if o.region is None else o.region.tolist())
+                for o in merge_windows(per_window, region_labels)]
+
+    def _report(self, mission_id: str, done: int, total: int) -> None:
+        msg = StageProgress(mission_id=mission_id, stage='perception', done=done, total=total,
+                            message=f'window {done} of {total} pointed at')
+        msg.header.stamp = self.get_clock().now().to_msg()
+        self._progress_pub.publish(msg)
 
     def _on_point(self, request, response):
-        try:
-            image, georef, notes, _no_data = self._image(request)
-            response.objects = self._objects(image, list(request.labels), georef, notes)
-            response.warnings = notes
+        finished = threading.Event()
+        state = {}
+
+        def prepare():
+            source, georef, notes, _no_data = self._image(request)
+            state.update(georef=georef, notes=notes)
+            return self._window_tasks(source, list(request.labels), georef, notes,
+                                      AREA_LABELS)
+
+        def done(objects, exc):
+            state.update(objects=objects, exc=exc)
+            finished.set()
+
+        self._scheduler.submit(Job(
+            prepare, lambda per_window: self._messages(per_window, AREA_LABELS,
+                                                       state['georef']), done))
+        finished.wait()
+        exc = state['exc']
+        if exc is None:
+            response.objects = state['objects']
+            response.warnings = state['notes']
             response.error = error()
-        except (PerceptionError, PlanningError) as exc:
+        elif isinstance(exc, (PerceptionError, PlanningError)):
             response.error = error(exc.code, exc.message)
-        except Exception as exc:  # a request must not take the node down
+        else:  # a request must not take the node down
             response.error = self._unexpected('point_objects', exc)
         return response
 
@@ -247,20 +301,45 @@ class PointingNode(Node):
                       georef=request.georef, output_dir=request.output_dir)
         scene.header.frame_id = 'map'
         scene.header.stamp = self.get_clock().now().to_msg()
-        try:
-            self._fill_scene(scene, request)
+        state = {}
+
+        def prepare():
+            state.update(zip(('source', 'georef', 'notes', 'no_data', 'spec'),
+                             self._prepare_scene(scene, request)))
+            return self._window_tasks(state['source'], state['spec'].targets
+                                      + state['spec'].obstacles, state['georef'],
+                                      state['notes'], self._region_labels(state['spec']))
+
+        def finish(per_window):
+            self._fill_scene(scene, request, per_window, **state)
+
+        self._scheduler.submit(Job(
+            prepare, finish, lambda _, exc: self._publish_scene(scene, exc),
+            progress=functools.partial(self._report, request.mission_id),
+            alive=lambda: self._input.in_flight(request.mission_id)))
+
+    @staticmethod
+    def _region_labels(spec) -> frozenset[str]:
+        return frozenset(spec.obstacles) | AREA_LABELS
+
+    def _publish_scene(self, scene: Scene, exc: BaseException | None) -> None:
+        mission = f'mission {scene.mission_id}'
+        if isinstance(exc, Dropped):
+            self.get_logger().info(f'{mission}: not pointed at any longer: it has ended')
+            return
+        if exc is None:
             scene.error = error()
-            self.get_logger().info(f'mission {request.mission_id}: {len(scene.targets)} '
-                                   f'targets, {len(scene.obstacles)} obstacles')
-        except (PerceptionError, PlanningError) as exc:
+            self.get_logger().info(f'{mission}: {len(scene.targets)} targets, '
+                                   f'{len(scene.obstacles)} obstacles')
+        elif isinstance(exc, (PerceptionError, PlanningError)):
             scene.error = error(exc.code, exc.message)
-            self.get_logger().warning(f'mission {request.mission_id}: '
-                                      f'{scene.error.name}: {exc.message}')
-        except Exception as exc:  # a request must not take the node down
-            scene.error = self._unexpected(f'mission {request.mission_id}', exc)
+            self.get_logger().warning(f'{mission}: {scene.error.name}: {exc.message}')
+        else:  # a request must not take the node down
+            scene.error = self._unexpected(mission, exc)
         self._scene_pub.publish(scene)
 
-    def _fill_scene(self, scene: Scene, request: MissionRequest) -> None:
+    def _prepare_scene(self, scene: Scene, request: MissionRequest):
+        """What the instruction says and the image, before any window is read."""
         spec = self._parse(request.instruction)
         scene.understood = spec.recognised
         if spec.ignored:
@@ -268,7 +347,7 @@ class PointingNode(Node):
         scene.options = request.options if request.override_options else _options_msg(spec)
         if request.max_flight_m != 0:  # a bad one (< 0, NaN) reaches the tsp node, which says so
             scene.options.max_flight_m = request.max_flight_m
-        image, georef, notes, no_data = self._image(request)
+        source, georef, notes, no_data = self._image(request)
         if georef is None:
             raise PerceptionError(
                 PerceptionCode.INVALID_INPUT,
@@ -277,8 +356,11 @@ class PointingNode(Node):
                    if request.image_path else 'an image message carries none')
                 + ': give georef (the corners) or a georeferenced image')
         scene.georef = georef_to_msg(georef)
-        objects = self._objects(image, spec.targets + spec.obstacles, georef, notes,
-                                obstacle_labels=set(spec.obstacles))
+        return source, georef, notes, no_data, spec
+
+    def _fill_scene(self, scene: Scene, request: MissionRequest, per_window, source, georef,
+                    notes, no_data, spec) -> None:
+        objects = self._messages(per_window, self._region_labels(spec), georef)
         scene.warnings.extend(notes)
         scene.targets = [o for o in objects if o.label in spec.targets]
         scene.obstacles = [o for o in objects if o.label in spec.obstacles] + [

@@ -5,8 +5,12 @@ images (JPEG, PNG, ...) are decoded by `decode_image`; their geo-reference is a 
 beside them (`tile.jgw`, `tile.pgw`, `tile.tfw`, `tile.jpgw`, ... or `tile.wld`). A transform
 without a CRS (a world file, a TIFF without GeoKeys) takes the CRS of a `.prj` or `.aux.xml`
 beside the image, else EPSG:4326 when its corners are degrees (a note says so), else the file is
-refused. `read_info` reads headers only, never the pixels.
+refused. `read_info` reads headers only, never the pixels. `open_image` gives a TIFF as a
+source read a window at a time (an orthomosaic of any size in the memory of one window; its
+areas without data from a mask read at most MASK_SIDE_PX a side) and decodes other images
+whole; `read_overview` reads an image shrunk to a size, for pictures.
 """
+import contextlib
 import math
 import warnings
 import xml.etree.ElementTree as ElementTree
@@ -19,11 +23,13 @@ import rasterio
 from PIL import Image
 from pyproj import CRS
 from pyproj.exceptions import CRSError
-from rasterio.enums import ColorInterp
+from rasterio.enums import ColorInterp, MaskFlags, Resampling
 from rasterio.errors import NotGeoreferencedWarning, RasterioError
+from rasterio.windows import Window as RasterWindow
 from vlpa_planning.errors import PlanningError
 from vlpa_planning.geo import AffineGeoReference, AnyGeoReference, corner_mismatch_px
 
+from vlpa_perception.area import ArraySource, ImageSource, Window
 from vlpa_perception.errors import PerceptionCode, PerceptionError
 from vlpa_perception.pointing.image import MAX_SIDE_PX, decode_image
 
@@ -31,6 +37,11 @@ from vlpa_perception.pointing.image import MAX_SIDE_PX, decode_image
 MAX_MISMATCH_PX = 0.5
 GEOREF_SOURCES = 'GeoTIFF tags, or a world file (.jgw, .pgw, .tfw, .wld) beside it'
 _TIFF_MAGIC = (b'II*\x00', b'MM\x00*', b'II+\x00', b'MM\x00+')
+# The largest TIFF `open_image` takes by default: 1 Gpx, about 32000 px square.
+MAX_AREA_PX = 1 << 30
+# The mask of an area's missing data is read shrunk to at most this a side.
+MASK_SIDE_PX = 4096
+GDAL_CACHE_BYTES = 64 << 20
 
 
 @dataclass(frozen=True)
@@ -123,12 +134,105 @@ def read_image(path: str | Path, max_side_px: int = MAX_SIDE_PX
         except RasterioError as exc:
             raise PerceptionError(PerceptionCode.BAD_IMAGE,
                                   f'{path}: unreadable pixels ({exc})') from exc
+    return image, _with_no_data(path, info, valid)
+
+
+class RasterSource:
+    """A TIFF's RGB pixels, read a window at a time (the file opened per read, so windows may
+    be read from several threads); pixels without data read black."""
+
+    def __init__(self, path: Path, width: int, height: int, bands: list[int]):
+        self.path, self.width, self.height, self._bands = path, width, height, bands
+
+    def read(self, window: Window) -> np.ndarray:
+        area = RasterWindow(window.x, window.y, window.width, window.height)
+        try:
+            with _open_tiff(self.path) as dataset:
+                image = np.moveaxis(dataset.read(self._bands, window=area), 0, -1)
+                valid = dataset.dataset_mask(window=area) > 0
+        except RasterioError as exc:
+            raise PerceptionError(PerceptionCode.BAD_IMAGE,
+                                  f'{self.path}: unreadable pixels ({exc})') from exc
+        image = np.ascontiguousarray(image)
+        image[~valid] = 0
+        return image
+
+
+def open_image(path: str | Path, max_area_px: int = MAX_AREA_PX
+               ) -> tuple[ImageSource, RasterInfo]:
+    """An image file as a source of windows, and its `RasterInfo` (its areas without data
+    included). A TIFF is read only a window at a time and refused past `max_area_px` pixels;
+    other formats are decoded whole (at most MAX_SIDE_PX a side: convert a larger one to a
+    GeoTIFF). BAD_IMAGE on any failure."""
+    path = Path(path)
+    if not _is_tiff(path):
+        image, info = read_image(path)
+        return ArraySource(image), info
+    with _open_tiff(path) as dataset:
+        info = _tiff_info(path, dataset)
+        pixels = info.width_px * info.height_px
+        if pixels > max_area_px:
+            raise PerceptionError(
+                PerceptionCode.BAD_IMAGE,
+                f'{path}: {info.width_px}x{info.height_px} px ({pixels / 1e6:.0f} Mpx), more '
+                f'than the {max_area_px / 1e6:.0f} Mpx an area may have (max_area_px)')
+        bands = _rgb_bands(path, dataset)
+        try:
+            info = _with_no_data(path, info, _shrunk_mask(dataset))
+        except RasterioError as exc:
+            raise PerceptionError(PerceptionCode.BAD_IMAGE,
+                                  f'{path}: unreadable mask ({exc})') from exc
+    return RasterSource(path, info.width_px, info.height_px, bands), info
+
+
+def read_overview(path: str | Path, max_side_px: int) -> np.ndarray:
+    """The RGB pixels of an image file shrunk (by area averaging) to at most `max_side_px` a
+    side, never larger than the file; a TIFF is shrunk as it is read. BAD_IMAGE on failure."""
+    path = Path(path)
+    if not _is_tiff(path):
+        image = decode_image(path)
+        factor = max(image.shape[:2]) / max_side_px
+        if factor <= 1.0:
+            return image
+        size = (max(1, round(image.shape[1] / factor)), max(1, round(image.shape[0] / factor)))
+        return cv2.resize(image, size, interpolation=cv2.INTER_AREA)
+    with _open_tiff(path) as dataset:
+        factor = max(1.0, max(dataset.width, dataset.height) / max_side_px)
+        shape = (max(1, round(dataset.height / factor)), max(1, round(dataset.width / factor)))
+        try:
+            image = dataset.read(_rgb_bands(path, dataset), out_shape=(3,) + shape,
+                                 resampling=Resampling.average)
+        except RasterioError as exc:
+            raise PerceptionError(PerceptionCode.BAD_IMAGE,
+                                  f'{path}: unreadable pixels ({exc})') from exc
+    return np.ascontiguousarray(np.moveaxis(image, 0, -1))
+
+
+def _shrunk_mask(dataset) -> np.ndarray:
+    """Where the dataset has data, read at most MASK_SIDE_PX a side (all True without a
+    nodata value or an alpha band, read nothing)."""
+    if all(MaskFlags.all_valid in flags for flags in dataset.mask_flag_enums):
+        return np.ones((1, 1), bool)
+    factor = math.ceil(max(dataset.width, dataset.height) / MASK_SIDE_PX)
+    shape = (math.ceil(dataset.height / factor), math.ceil(dataset.width / factor))
+    return dataset.dataset_mask(out_shape=shape) > 0
+
+
+def _with_no_data(path: Path, info: RasterInfo, valid: np.ndarray) -> RasterInfo:
+    """`info` with the areas where `valid` (the image's mask, maybe shrunk) is False."""
     masked = 1.0 - float(np.count_nonzero(valid)) / valid.size
-    if masked:
-        info = replace(info, no_data=no_data_areas(valid), notes=info.notes + (
-            f'{100.0 * masked:.3g} % of {path.name} has no data (nodata or transparent): kept '
-            'out of the route as "no imagery" areas, read as black by the backend',))
-    return image, info
+    if not masked:
+        return info
+    factor = np.array([info.width_px / valid.shape[1], info.height_px / valid.shape[0]])
+    areas = no_data_areas(valid)
+    if not np.allclose(factor, 1.0):
+        areas = tuple(NoData(np.clip((a.outline + 0.5) * factor - 0.5, 0.0,
+                                     [info.width_px - 1.0, info.height_px - 1.0]),
+                             tuple((np.array(a.inside) + 0.5) * factor - 0.5))
+                      for a in areas)
+    return replace(info, no_data=areas, notes=info.notes + (
+        f'{100.0 * masked:.3g} % of {path.name} has no data (nodata or transparent): kept '
+        'out of the route as "no imagery" areas, read as black by the backend',))
 
 
 def resolve_georef(given: AnyGeoReference | None, info: RasterInfo,
@@ -160,15 +264,21 @@ def _is_tiff(path: Path) -> bool:
         raise PerceptionError(PerceptionCode.BAD_IMAGE, f'cannot read {path}: {exc}') from exc
 
 
+@contextlib.contextmanager
 def _open_tiff(path: Path):
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter('ignore', NotGeoreferencedWarning)
-            # The file's own tags only: world files and .aux.xml are read here, as for any image.
-            return rasterio.open(path, driver='GTiff', GEOREF_SOURCES='INTERNAL')
-    except RasterioError as exc:
-        raise PerceptionError(PerceptionCode.BAD_IMAGE,
-                              f'{path}: not a readable TIFF ({exc})') from exc
+    # GDAL's block cache would otherwise grow to 5 % of the machine's memory on a large read
+    with rasterio.Env(GDAL_CACHEMAX=GDAL_CACHE_BYTES):
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter('ignore', NotGeoreferencedWarning)
+                # The file's own tags only: world files and .aux.xml are read here, as for
+                # any image.
+                dataset = rasterio.open(path, driver='GTiff', GEOREF_SOURCES='INTERNAL')
+        except RasterioError as exc:
+            raise PerceptionError(PerceptionCode.BAD_IMAGE,
+                                  f'{path}: not a readable TIFF ({exc})') from exc
+        with dataset:
+            yield dataset
 
 
 def _tiff_info(path: Path, dataset) -> RasterInfo:
@@ -186,6 +296,15 @@ def _tiff_info(path: Path, dataset) -> RasterInfo:
 
 def _tiff_rgb(path: Path, dataset) -> tuple[np.ndarray, np.ndarray]:
     """RGB uint8 bands (one or two bands: grey) and the mask of the pixels with data."""
+    image = np.ascontiguousarray(np.moveaxis(dataset.read(_rgb_bands(path, dataset)), 0, -1))
+    valid = dataset.dataset_mask() > 0
+    image[~valid] = 0
+    return image, valid
+
+
+def _rgb_bands(path: Path, dataset) -> list[int]:
+    """The band numbers to read as R, G, B (grey: the first, thrice); BAD_IMAGE for samples
+    other than 8-bit and for palettes."""
     if set(dataset.dtypes) != {'uint8'}:
         raise PerceptionError(
             PerceptionCode.BAD_IMAGE,
@@ -199,13 +318,8 @@ def _tiff_rgb(path: Path, dataset) -> tuple[np.ndarray, np.ndarray]:
     if dataset.count >= 3:
         named = [colours.index(c) + 1 if c in colours else None
                  for c in (ColorInterp.red, ColorInterp.green, ColorInterp.blue)]
-        bands = named if None not in named else [1, 2, 3]
-    else:
-        bands = [1, 1, 1]
-    image = np.ascontiguousarray(np.moveaxis(dataset.read(bands), 0, -1))
-    valid = dataset.dataset_mask() > 0
-    image[~valid] = 0
-    return image, valid
+        return named if None not in named else [1, 2, 3]
+    return [1, 1, 1]
 
 
 def _world_file_info(path: Path, width: int, height: int) -> RasterInfo:

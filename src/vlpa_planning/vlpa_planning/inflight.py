@@ -73,6 +73,12 @@ class InFlightGate:
         return [Verdict(SKIP, old.mission_id, old.item,
                         f'more than {self._max_held} messages waited for mission/active')]
 
+    def in_flight(self, mission_id: str, source_ns: int) -> bool:
+        """Whether a mission whose message was published at `source_ns` may still be in
+        flight: no mission/active has said it ended since."""
+        return self._active is None or mission_id in self._active or \
+            self._active_ns < source_ns
+
     def update(self, mission_ids: Iterable[str], published_ns: int) -> list[Verdict]:
         self._active = frozenset(mission_ids)
         self._active_ns = max(self._active_ns, published_ns)

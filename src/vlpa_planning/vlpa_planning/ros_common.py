@@ -26,6 +26,9 @@ LATCHED = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
+_KEEP_SOURCES = 256
+
+
 class PipelineSubscription:
     """A latched subscription to a stage's input that works only on missions still in flight
     (vlpa_planning.inflight): a restarted or stalled node finishes the missions running, and
@@ -36,6 +39,7 @@ class PipelineSubscription:
         self._callback = callback
         self._lock = threading.Lock()
         self._gate = InFlightGate(time.time_ns())
+        self._sources: dict[str, int] = {}  # mission id -> its latest message's timestamp
         # The same callback group as the input, so a released message never runs beside it.
         node.create_subscription(ActiveMissions, 'mission/active', self._on_active, LATCHED,
                                  callback_group=callback_group)
@@ -43,10 +47,19 @@ class PipelineSubscription:
                                  callback_group=callback_group)
         node.create_timer(0.5, self._on_tick, callback_group=callback_group)
 
-    def _on_message(self, msg, info) -> None:
+    def in_flight(self, mission_id: str) -> bool:
+        """Whether a mission this subscription took may still be in flight (long work on it
+        stops once mission/active says it ended)."""
         with self._lock:
-            verdicts = self._gate.admit(msg.mission_id, info.get('source_timestamp') or 0, msg,
-                                        time.time_ns())
+            return self._gate.in_flight(mission_id, self._sources.get(mission_id, 0))
+
+    def _on_message(self, msg, info) -> None:
+        source_ns = info.get('source_timestamp') or 0
+        with self._lock:
+            self._sources[msg.mission_id] = source_ns
+            while len(self._sources) > _KEEP_SOURCES:
+                del self._sources[next(iter(self._sources))]
+            verdicts = self._gate.admit(msg.mission_id, source_ns, msg, time.time_ns())
             if not verdicts:
                 self._node.get_logger().info(
                     f'mission {msg.mission_id}: waiting for mission/active to say whether it '

@@ -37,6 +37,10 @@ class PointingBackend(LoadOnce):
 
     name = 'base'
     supported_labels: frozenset[str] | None = None
+    # An area is pointed at in windows of this side, overlapping by this (vlpa_perception.area),
+    # in the backend's working pixels: what one call sees well.
+    window_px = 1024
+    overlap_px = 128
 
     def __init__(self, max_side_px: int = MAX_SIDE_PX):
         super().__init__()
@@ -78,6 +82,10 @@ class PointingBackend(LoadOnce):
             notes.extend(f'{self.name}: {note}' for note in unused)
         _LOG.debug('%s: %d objects for %s', self.name, len(found), canonical)
         return found
+
+    def windowing(self, metres_per_px: float | None) -> tuple[int, int]:
+        """(window side, overlap) in the pixels of an image of `metres_per_px`."""
+        return self.window_px, self.overlap_px
 
     def check_labels(self, labels: list[str]) -> list[str]:
         """Canonical labels (order kept, duplicates removed); UNKNOWN_LABEL if unsupported."""

@@ -53,6 +53,9 @@ class ClassicalBackend(PointingBackend):
 
     name = 'classical'
     supported_labels = frozenset({'building', 'water'})
+    # Windows of 1.5 km on the working grid, overlapping by 288 m: roofs up to ~290 m across
+    # on a seam are seen whole by one window.
+    overlap_px = 192
 
     def __init__(self, min_building_m2: float = 38.0, max_building_m2: float = 7910.0,
                  background_m: float = 46.5, bright_contrast: float = 56.9,
@@ -91,6 +94,11 @@ class ClassicalBackend(PointingBackend):
         self.large_min_fill = float(large_min_fill)
         self.smooth_px = float(smooth_m) / self.work_m_per_px
         self.min_score = float(min_score)
+
+    def windowing(self, metres_per_px: float | None) -> tuple[int, int]:
+        """The working grid's windows in the image's pixels."""
+        scale = self.work_m_per_px / (metres_per_px or self.work_m_per_px)
+        return int(round(self.window_px * scale)), int(round(self.overlap_px * scale))
 
     def _point(self, image_rgb: np.ndarray, labels: list[str], unused: list[str],
                metres_per_px: float | None) -> list[PointedObject]:
