@@ -9,7 +9,7 @@
     vlpa watch [--namespace NS] [--count N] [--timeout S]
     vlpa replan [--mission ID] [--circle LAT,LON,R ...] [--polygon "LAT,LON ..." ...]
                 [--drop I ...] [--namespace NS]
-    vlpa bench planning|perception|paper|soak|area|faults|link_faults|replan [...]
+    vlpa bench planning|perception|paper|soak|area|faults|link_faults|replan|mosaic [...]
 """
 import argparse
 import importlib
