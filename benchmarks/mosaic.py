@@ -1,6 +1,6 @@
 """Benchmark, not a test: a whole `vlpa plan` of an orthomosaic, windows against one whole image.
 
-    vlpa bench mosaic [--columns 6 --rows 5] [--data DIR]
+    vlpa bench mosaic [--columns 6 --rows 5] [--data DIR] [--max-flight-km KM] [--only MODE]
 
 The mosaic is the nano30 tiles (../shared/benchmark/nano30/images, 1-20, then 1-10 again for
 a 6 x 5 grid: 3072 x 2560 px, about 4.6 x 3.8 km) side by side in one GeoTIFF (UTM 16N,
@@ -79,13 +79,14 @@ def _small_plan(namespace: str, folder: Path) -> subprocess.Popen:
         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
 
 
-def run_mode(folder: Path, mosaic: Path, name: str, overrides: dict) -> dict:
+def run_mode(folder: Path, mosaic: Path, name: str, overrides: dict,
+             max_flight_m: float) -> dict:
     params = yaml.safe_load(open(default_params_file()))
     params['/**/pointing']['ros__parameters'].update(overrides)
     params_file = folder / f'{name}.yaml'
     params_file.write_text(yaml.safe_dump(params))
     goal = PlanMission.Goal(instruction=PAPER_INSTRUCTION, image_path=str(mosaic),
-                            output_dir=str(folder / name))
+                            output_dir=str(folder / name), max_flight_m=max_flight_m)
     small = {}
 
     def on_feedback(feedback):
@@ -108,7 +109,8 @@ def run_mode(folder: Path, mosaic: Path, name: str, overrides: dict) -> dict:
     summary = json.loads((folder / name / 'summary.json').read_text())
     return {'total': total, 'stages': summary['stage_times_s'],
             'targets': summary['targets_found'], 'obstacles': summary['obstacles'],
-            'km': summary['length_m'] / 1000.0, 'peak': peak, 'small': small_s,
+            'km': summary['length_m'] / 1000.0, 'sorties': len(summary['sorties']),
+            'peak': peak, 'small': small_s,
             'small_ok': small['process'].returncode == 0 or output[-300:]}
 
 
@@ -118,6 +120,9 @@ def main() -> int:
     parser.add_argument('--rows', type=int, default=5)
     parser.add_argument('--data', type=Path, default=NANO30, help='the nano30 folder')
     parser.add_argument('--only', choices=[m for m, _ in MODES], help='one mode only')
+    parser.add_argument('--max-flight-km', type=float, default=0.0,
+                        help='split into sorties of at most this (large mosaics need it: '
+                        'a flight holds at most the bridge\'s max_items)')
     args = parser.parse_args()
     print(f'# vlpa mosaic bench: {platform.node()}, {os.cpu_count()} cores, '
           f'load {os.getloadavg()[0]:.1f}; {args.columns} x {args.rows} nano30 tiles, '
@@ -129,18 +134,19 @@ def main() -> int:
         write_mosaic(mosaic, args.data, args.columns, args.rows)
         for name, overrides in MODES:
             if args.only in (None, name):
-                rows[name] = run_mode(folder, mosaic, name, overrides)
+                rows[name] = run_mode(folder, mosaic, name, overrides,
+                                      args.max_flight_km * 1000.0)
     stages = ('perception', 'ordering', 'refinement', 'mission')
     print('\n| mode | whole plan s | ' + ' | '.join(f'{s} s' for s in stages)
-          + ' | targets | obstacles | km | pointing peak MB | small tile meanwhile s |')
-    print('|' + ' --- |' * (len(stages) + 7))
+          + ' | targets | obstacles | km | sorties | pointing peak MB | small tile meanwhile s |')
+    print('|' + ' --- |' * (len(stages) + 8))
     for name, row in rows.items():
         if not row:
             print(f'| {name} | failed |')
             continue
         print(f'| {name} | {row["total"]:.1f} | '
               + ' | '.join(f'{row["stages"].get(s, float("nan")):.1f}' for s in stages)
-              + f' | {row["targets"]} | {row["obstacles"]} | {row["km"]:.2f} | '
+              + f' | {row["targets"]} | {row["obstacles"]} | {row["km"]:.2f} | {row["sorties"]} | '
               f'{row["peak"]:.0f} | {row["small"]:.1f}'
               + ('' if row['small_ok'] is True else f' (failed: {row["small_ok"]})') + ' |')
     return 0 if all(rows.values()) else 1

@@ -1,12 +1,15 @@
 """A stage that stalls (SIGSTOP: alive, on the graph, answering nothing) ends the goal with
 TIMEOUT naming the stage within stage_timeout_s; when it wakes it does not work on the mission
-that timed out, nothing is written for it, and the next mission succeeds."""
+that timed out, nothing is written for it, and the next mission succeeds. A stage that tells
+its progress is not stalled."""
 import os
 import signal
+import threading
 import time
 
 import pytest
-from vlpa_interfaces.msg import ErrorCode
+from vlpa_interfaces.msg import ErrorCode, MissionRequest, StageProgress
+from vlpa_planning.ros_common import LATCHED
 
 from graph_helpers import children, goal_for, plan, running_graph, wait_for_log
 
@@ -48,3 +51,44 @@ def test_a_stalled_astar_is_a_timeout_of_refinement_and_its_mission_stays_unplan
     assert again.error.code == ErrorCode.SUCCESS, f'{again.failed_stage}: {again.error}'
     assert not (tmp_path / 'stalled' / 'mission.plan').exists()
     assert (tmp_path / 'again' / 'mission.plan').is_file()
+
+
+def test_progress_told_by_a_stage_keeps_its_goal_past_stage_timeout(graph, tmp_path):
+    """A long stage that keeps telling its progress (an area's windows) is not a stall: with
+    the pointing node stopped, progress published for the mission every 1.5 s for longer than
+    stage_timeout_s keeps the goal going; the node woken, the mission succeeds."""
+    _ns, node, up, _log = graph
+    pointing = next(pid for pid, cmd in children(up.pid).items() if '.pointing_node' in cmd)
+    missions = []
+    node.create_subscription(
+        MissionRequest, 'mission_request',
+        lambda msg: missions.append(msg.mission_id)
+        if msg.output_dir == str(tmp_path / 'told') else None, LATCHED)
+    progress = node.create_publisher(StageProgress, 'scene/progress', 10)
+    told = threading.Event()
+
+    def tell():
+        try:
+            deadline = time.monotonic() + 30.0
+            while not missions and time.monotonic() < deadline:
+                time.sleep(0.05)
+            until = time.monotonic() + STAGE_TIMEOUT_S + 4.0
+            done = 0
+            while time.monotonic() < until:
+                done += 1
+                progress.publish(StageProgress(mission_id=missions[-1], stage='perception',
+                                               done=done, total=100, message='held by the test'))
+                time.sleep(1.5)
+            told.set()
+        finally:
+            os.kill(pointing, signal.SIGCONT)
+
+    os.kill(pointing, signal.SIGSTOP)
+    teller = threading.Thread(target=tell)
+    teller.start()
+    begun = time.monotonic()
+    result, feedback = plan(node, goal_for(tmp_path, out='told'))
+    teller.join()
+    assert told.is_set() and time.monotonic() - begun > STAGE_TIMEOUT_S
+    assert result.error.code == ErrorCode.SUCCESS, f'{result.failed_stage}: {result.error}'
+    assert any(f.message == 'perception: held by the test' for f in feedback)
