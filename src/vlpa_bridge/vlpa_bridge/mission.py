@@ -52,9 +52,30 @@ class Geofence:
 
 
 @dataclass(frozen=True)
+class FenceCircle:
+    """A circular fence around (lat, lon), radius in metres; an exclusion keeps the vehicle out."""
+
+    lat: float
+    lon: float
+    radius_m: float
+    inclusion: bool = False
+
+
+@dataclass(frozen=True)
+class RallyPoint:
+    """A place RTL may fly to (and land at) instead of home; alt metres above home."""
+
+    lat: float
+    lon: float
+    alt: float
+
+
+@dataclass(frozen=True)
 class Mission:
     """Home (altitude AMSL, NaN when unknown) and the flight items; home is NOT among the
-    items. `fence`: the geofence uploaded with it (MAV_MISSION_TYPE_FENCE), none when empty.
+    items. `fence`: the geofence uploaded with it (MAV_MISSION_TYPE_FENCE): polygons
+(Geofence) and circles (FenceCircle), inclusions and exclusions, none when empty. `rally`: its
+rally points (MAV_MISSION_TYPE_RALLY), none when empty.
     `target_items`: for each target flown, in visiting order, the index in `items` of the item
     that completes it (its orbit, the last waypoint on its circle, or its waypoint); empty for a
     mission read from a file, which names no targets. `target_ids`: each of those targets'
@@ -64,6 +85,7 @@ class Mission:
     home_lon: float
     home_alt_amsl: float
     items: tuple[MissionItem, ...]
-    fence: tuple[Geofence, ...] = ()
+    fence: tuple[Geofence | FenceCircle, ...] = ()
+    rally: tuple[RallyPoint, ...] = ()
     target_items: tuple[int, ...] = ()
     target_ids: tuple[int, ...] = ()
