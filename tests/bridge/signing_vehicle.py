@@ -5,9 +5,11 @@ MAVSDK has no message signing and stores every item as it came; this vehicle sig
 pymavlink's own verification: given a key it signs what it sends and refuses every frame that is
 unsigned, signed with another key or replayed (a timestamp not above the last one of its
 stream), so such frames never reach the mission protocol below. It sends heartbeats as an
-ArduPilot or PX4 autopilot, takes uploads of missions and fences (MISSION_COUNT ->
-MISSION_REQUEST_INT per seq -> MISSION_ACK, replaced only when every item came; MAVSDK's
-MissionRawServer is built for missions), answers downloads
+ArduPilot or PX4 autopilot, takes uploads of missions, fences and rally points, each type
+stored apart (MISSION_COUNT -> MISSION_REQUEST_INT per seq -> MISSION_ACK, replaced only when
+every item came; MAVSDK's MissionRawServer is built for missions and takes a fence or rally
+upload as the mission), or answers MISSION_COUNT of the types it is told not to support with
+MAV_MISSION_UNSUPPORTED, answers downloads
 (MISSION_REQUEST_LIST -> MISSION_COUNT, MISSION_REQUEST_INT -> item) and MISSION_CLEAR_ALL, and
 records what it accepted and what pymavlink dropped.
 
@@ -30,6 +32,7 @@ from vlpa_bridge.wire import WireItem  # noqa: E402
 _mav = mavutil.mavlink
 _MISSION = _mav.MAV_MISSION_TYPE_MISSION
 _FENCE = _mav.MAV_MISSION_TYPE_FENCE
+_RALLY = _mav.MAV_MISSION_TYPE_RALLY
 _AUTOPILOTS = {'ardupilot': _mav.MAV_AUTOPILOT_ARDUPILOTMEGA, 'px4': _mav.MAV_AUTOPILOT_PX4}
 _NO_P2_P4 = (_mav.MAV_CMD_NAV_WAYPOINT, _mav.MAV_CMD_NAV_TAKEOFF, _mav.MAV_CMD_NAV_LAND)
 _WITHOUT_INT = {_mav.MAV_FRAME_GLOBAL_INT: _mav.MAV_FRAME_GLOBAL,
@@ -47,7 +50,7 @@ class SigningVehicle:
     """The vehicle on udpin:127.0.0.1:PORT; `url` is what a ground station connects to."""
 
     def __init__(self, port: int, key: bytes | None = None, system: int = 1, component: int = 1,
-                 firmware: str = 'ardupilot'):
+                 firmware: str = 'ardupilot', unsupported: tuple[int, ...] = ()):
         self.port = port
         self.firmware = firmware
         self._autopilot = _AUTOPILOTS[firmware]
@@ -58,7 +61,8 @@ class SigningVehicle:
         if key is not None:
             self.conn.setup_signing(key, sign_outgoing=True, link_id=0,
                                     allow_unsigned_callback=lambda _mav, _msg_id: False)
-        self.held: dict[int, tuple[WireItem, ...]] = {_MISSION: (), _FENCE: ()}
+        self.held: dict[int, tuple[WireItem, ...]] = {_MISSION: (), _FENCE: (), _RALLY: ()}
+        self.unsupported = unsupported   # mission types answered MAV_MISSION_UNSUPPORTED
         self.accepted: list[str] = []        # types of the frames that passed verification
         self.dropped: list[str] = []         # pymavlink's reason for each frame it refused
         self._changed = threading.Condition()
@@ -84,6 +88,10 @@ class SigningVehicle:
     @property
     def fence(self) -> tuple[WireItem, ...]:
         return self.held[_FENCE]
+
+    @property
+    def rally(self) -> tuple[WireItem, ...]:
+        return self.held[_RALLY]
 
     @property
     def signing(self):
@@ -134,7 +142,10 @@ class SigningVehicle:
         kind = msg.get_type()
         mav = self.conn.mav
         partner = (msg.get_srcSystem(), msg.get_srcComponent())
-        if kind == 'MISSION_COUNT':
+        if kind == 'MISSION_COUNT' and mission_type in self.unsupported:
+            self.uploads.append(mission_type)
+            mav.mission_ack_send(*partner, _mav.MAV_MISSION_UNSUPPORTED, mission_type)
+        elif kind == 'MISSION_COUNT':
             self.uploads.append(mission_type)
             self._partner = partner
             self._type = mission_type

@@ -31,7 +31,7 @@ from .builder import validate_mission  # noqa: E402
 from .errors import BridgeCode, BridgeError  # noqa: E402
 from .mission import Mission  # noqa: E402
 from .wire import (CONVENTIONS, WireItem, compare_points, compare_wire,  # noqa: E402
-                   fence_to_wire, to_wire)
+                   fence_to_wire, rally_to_wire, to_wire)
 
 if mavutil.mavlink.WIRE_PROTOCOL_VERSION != '2.0':
     mavutil.set_dialect(mavutil.current_dialect)
@@ -42,6 +42,7 @@ _mav = mavutil.mavlink
 _URL_SCHEMES = ('udpin', 'udpout', 'udp', 'udpbcast', 'tcp', 'tcpin', 'serial')
 _MISSION_TYPE = _mav.MAV_MISSION_TYPE_MISSION
 _FENCE_TYPE = _mav.MAV_MISSION_TYPE_FENCE
+_RALLY_TYPE = _mav.MAV_MISSION_TYPE_RALLY
 _MISSION_REPLIES = ('MISSION_REQUEST_INT', 'MISSION_REQUEST', 'MISSION_ACK', 'MISSION_COUNT',
                     'MISSION_ITEM_INT', 'COMMAND_ACK', 'MISSION_CURRENT')
 
@@ -595,6 +596,11 @@ class MavlinkLink:
                timeout_s: float = 0.0) -> UploadResult:
         """Upload `mission`, then read it back; SUCCESS only when both agree.
 
+        Its geofence (MAV_MISSION_TYPE_FENCE) and rally points (MAV_MISSION_TYPE_RALLY) go
+        first, each read back and compared; a vehicle that answers one with
+        MAV_MISSION_UNSUPPORTED gets the rest and the answer says so, any other failure of
+        either ends the upload before the mission is sent.
+
         Never starts the mission. The vehicle's MISSION_ACK type is returned in ack_type.
         on_item_sent(seq, count) is called after each MISSION_ITEM_INT (upload feedback).
         timeout_s > 0: a transfer not ACKed by then is cancelled and the answer is TIMEOUT. The
@@ -616,21 +622,24 @@ class MavlinkLink:
             if mismatch is not None:
                 return UploadResult(*mismatch)
             deadline = started + timeout_s if timeout_s > 0 else math.inf
-            fence_said = ''
-            if mission.fence:
-                fence = self._put(fence_to_wire(mission.fence), None, deadline, _FENCE_TYPE,
-                                  compare_points)
-                if fence.ack_type == _mav.MAV_MISSION_UNSUPPORTED:
-                    fence_said = '; the vehicle takes no geofence (MAV_MISSION_UNSUPPORTED)'
-                elif not fence.ok:
-                    return replace(fence, message=f'geofence: {fence.message}; the mission '
-                                   'was not sent', duration_s=time.monotonic() - started)
+            said = ''
+            for what, items, mission_type in (
+                    ('geofence', fence_to_wire(mission.fence), _FENCE_TYPE),
+                    ('rally points', rally_to_wire(mission.rally), _RALLY_TYPE)):
+                if not items:
+                    continue
+                put = self._put(items, None, deadline, mission_type, compare_points)
+                if put.ack_type == _mav.MAV_MISSION_UNSUPPORTED:
+                    said += f'; the vehicle takes no {what} (MAV_MISSION_UNSUPPORTED)'
+                elif not put.ok:
+                    return replace(put, message=f'{what}: {put.message}; the mission was not '
+                                   'sent', duration_s=time.monotonic() - started)
                 else:
-                    fence_said = f'; geofence of {fence.items_sent} vertices verified'
+                    said += f'; {what} verified ({put.items_sent} items)'
             result = self._put(wire, on_item_sent, deadline, _MISSION_TYPE,
                                lambda a, b: compare_wire(a, b, self.config.convention),
                                on_taken=lambda: self._taken(mission))
-        return replace(result, message=result.message + (fence_said if result.ok else ''),
+        return replace(result, message=result.message + (said if result.ok else ''),
                        duration_s=time.monotonic() - started)
 
     def _taken(self, mission: Mission) -> None:

@@ -24,12 +24,16 @@ from .errors import BridgeCode, BridgeError
 from .mission import (MAV_CMD_NAV_LAND, MAV_CMD_NAV_LOITER_TURNS, MAV_CMD_NAV_TAKEOFF,
                       MAV_CMD_NAV_WAYPOINT, MAV_FRAME_GLOBAL, MAV_FRAME_GLOBAL_INT,
                       MAV_FRAME_GLOBAL_RELATIVE_ALT, MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
-                      MAV_FRAME_GLOBAL_TERRAIN_ALT, MAV_FRAME_GLOBAL_TERRAIN_ALT_INT, Geofence,
-                      Mission, MissionItem)
+                      MAV_FRAME_GLOBAL_TERRAIN_ALT, MAV_FRAME_GLOBAL_TERRAIN_ALT_INT,
+                      FenceCircle, Geofence, Mission, MissionItem, RallyPoint)
 
 CONVENTIONS = ('ardupilot', 'px4')
 _FENCE_INCLUSION = 5001   # MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION
 _FENCE_EXCLUSION = 5002   # MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION
+_FENCE_CIRCLE_INCLUSION = 5003   # MAV_CMD_NAV_FENCE_CIRCLE_INCLUSION
+_FENCE_CIRCLE_EXCLUSION = 5004   # MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION
+_RALLY_POINT = 5100   # MAV_CMD_NAV_RALLY_POINT
+_RALLY_ALT_RESOLUTION_M = 1.0   # ArduPilot keeps a rally point's altitude in whole metres
 _ARDUPILOT_NO_P2_P4 = (MAV_CMD_NAV_WAYPOINT, MAV_CMD_NAV_TAKEOFF, MAV_CMD_NAV_LAND)
 _ARDUPILOT_MAX_LOITER_RADIUS_M = 255
 _ARDUPILOT_ALT_RESOLUTION_M = 0.01
@@ -76,12 +80,21 @@ def to_wire(mission: Mission, convention: str = 'ardupilot') -> list[WireItem]:
     return [_as_ardupilot_stores(item) for item in wire] if convention == 'ardupilot' else wire
 
 
-def fence_to_wire(fences: Sequence[Geofence]) -> list[WireItem]:
+def fence_to_wire(fences: Sequence[Geofence | FenceCircle]) -> list[WireItem]:
     """The MAV_MISSION_TYPE_FENCE items of `fences`: each polygon vertex a
     NAV_FENCE_POLYGON_VERTEX_INCLUSION (or _EXCLUSION) with the polygon's vertex count in
-    param1 (https://mavlink.io/en/services/geofence.html)."""
+    param1, each circle a NAV_FENCE_CIRCLE_INCLUSION (or _EXCLUSION) with its radius in param1
+    (https://mavlink.io/en/services/geofence.html)."""
     wire: list[WireItem] = []
     for fence in fences:
+        if isinstance(fence, FenceCircle):
+            if not (math.isfinite(fence.radius_m) and fence.radius_m > 0):
+                raise BridgeError(BridgeCode.INVALID_MISSION,
+                                  f'a fence circle needs a positive radius, got {fence.radius_m}')
+            command = _FENCE_CIRCLE_INCLUSION if fence.inclusion else _FENCE_CIRCLE_EXCLUSION
+            wire.append(WireItem(len(wire), MAV_FRAME_GLOBAL, command, 1, float(fence.radius_m),
+                                 0.0, 0.0, 0.0, _to_int7(fence.lat), _to_int7(fence.lon), 0.0))
+            continue
         if len(fence.polygon) < 3:
             raise BridgeError(BridgeCode.INVALID_MISSION,
                               f'a fence polygon needs 3 vertices, got {len(fence.polygon)}')
@@ -93,9 +106,18 @@ def fence_to_wire(fences: Sequence[Geofence]) -> list[WireItem]:
     return wire
 
 
+def rally_to_wire(points: Sequence[RallyPoint]) -> list[WireItem]:
+    """The MAV_MISSION_TYPE_RALLY items of `points`: NAV_RALLY_POINT, altitude above home
+    (https://mavlink.io/en/services/mission.html#rally-points)."""
+    return [WireItem(seq, MAV_FRAME_GLOBAL_RELATIVE_ALT, _RALLY_POINT, 1, 0.0, 0.0, 0.0, 0.0,
+                     _to_int7(point.lat), _to_int7(point.lon), float(point.alt))
+            for seq, point in enumerate(points)]
+
+
 def compare_points(sent: list[WireItem], got: list[WireItem]) -> str | None:
-    """None when the vehicle holds the fence (or rally) items sent: command, vertex count and
-    position exact; what else a fence item carries is not used, and autopilots differ in it."""
+    """None when the vehicle holds the fence (or rally) items sent: command, position and
+    param1 (vertex count, circle radius) exact, a rally point's altitude within a metre; what
+    else such an item carries is not used, and autopilots differ in it."""
     if len(sent) != len(got):
         return f'vehicle holds {len(got)} items, {len(sent)} were sent'
     for a, b in zip(sent, got):
@@ -103,7 +125,9 @@ def compare_points(sent: list[WireItem], got: list[WireItem]) -> str | None:
             if getattr(a, name) != getattr(b, name):
                 return f'item {a.seq}: {name} sent {getattr(a, name)}, read {getattr(b, name)}'
         if round(b.param1) != a.param1:
-            return f'item {a.seq}: vertex count sent {a.param1:g}, read {b.param1:g}'
+            return f'item {a.seq}: param1 sent {a.param1:g}, read {b.param1:g}'
+        if a.command == _RALLY_POINT and abs(a.z - b.z) >= _RALLY_ALT_RESOLUTION_M:
+            return f'item {a.seq}: altitude sent {a.z:g}, read {b.z:g}'
     return None
 
 
