@@ -127,8 +127,9 @@ def main():
     vehicle = Vehicle(free_udp_port())
     params = yaml.safe_load(open(default_params_file()))
     params['/**/bridge']['ros__parameters']['connection_url'] = vehicle.url
-    # MAVSDK's MissionRawServer takes a fence upload as the mission (see the e2e test)
+    # MAVSDK's MissionRawServer takes a fence (or rally) upload as the mission (see the e2e test)
     params['/**/bridge']['ros__parameters']['upload_fence'] = False
+    params['/**/bridge']['ros__parameters']['upload_rally'] = False
     with open(folder / 'params.yaml', 'w') as f:
         yaml.safe_dump(params, f)
     try:

@@ -35,6 +35,7 @@ from vlpa_bridge.mission import (MAV_CMD_NAV_LOITER_TURNS, MAV_CMD_NAV_RETURN_TO
                                  MAV_CMD_NAV_TAKEOFF, MAV_CMD_NAV_WAYPOINT)
 from vlpa_bridge.qgc_files import read_plan, read_waypoints, write_waypoints  # noqa: E402
 from vlpa_bridge.wire import to_wire  # noqa: E402
+from vlpa_perception.synthetic import make_tile  # noqa: E402
 from vlpa_planning.conversions import (error, fill_route_geometry, georef_to_msg,  # noqa: E402
                                        pointed_object)
 from vlpa_planning.geo import GeoReference  # noqa: E402
@@ -54,10 +55,10 @@ LEGS_PX = [[HOME_PX, (180.0, 60.0), TARGETS_PX[1]],
            [TARGETS_PX[0], (260.0, 430.0), TARGETS_PX[2]],
            [TARGETS_PX[2], (60.0, 200.0), HOME_PX]]
 LINK_TIMEOUT_S = 1.5
-# upload_fence: MAVSDK's MissionRawServer takes a fence upload as the mission; the test with a
-# fence sets it for its pymavlink vehicle
+# upload_fence, upload_rally: MAVSDK's MissionRawServer takes a fence (or rally) upload as the
+# mission; the tests with a fence or rally points set them for their pymavlink vehicle
 FAST = dict(link_timeout_s=LINK_TIMEOUT_S, item_timeout_s=0.5, command_timeout_s=0.4, retries=2,
-            upload_fence=False)
+            upload_fence=False, upload_rally=False)
 TIMEOUT_S = 15.0
 LOST_RESPONSE = 'failed to send response'
 
@@ -773,3 +774,55 @@ def test_a_signed_link_reads_its_key_from_a_file_and_shows_it_nowhere(ros, tmp_p
     assert 'MAVLink link on' in shown
     for form in (key.hex(), key.hex().upper(), repr(key)[2:-1]):
         assert form not in shown
+
+
+def test_obstacles_and_rally_reach_the_plan_file_and_the_vehicle(ros, tmp_path):
+    """A lake outline (make_tile's ground truth, shrunk and moved between the legs) and a tower
+    known only as a point become exclusion zones, home the rally point: in the .plan and on a
+    pymavlink vehicle (MAVSDK's MissionRawServer takes fence and rally uploads as the
+    mission), read back. A route with a leg into an obstacle is refused."""
+    lake = make_tile(1)[1].lakes[0].astype(float)
+    lake = (lake - lake.mean(axis=0)) * 0.7 + (240.0, 250.0)
+    tower_px = (200.0, 150.0)
+    route = make_route('fenced')
+    route.obstacles = [pointed_object('lake', 240.0, 250.0, GEOREF, region=lake),
+                       pointed_object('tower', *tower_px, GEOREF)]
+    vehicle = SigningVehicle(free_udp_port(), firmware='px4')
+    bridge = Bridge(tmp_path, vehicle=vehicle, firmware='px4', upload_fence=True,
+                    upload_rally=True, fence_max_vertices=10)
+    try:
+        bridge.route_pub.publish(route)
+        status = bridge.status('fenced', MissionStatus.STATE_FILES_WRITTEN)
+        response = bridge.call('upload', UploadMission.Request(route=route))
+        assert response.error.code == ErrorCode.SUCCESS, response.error.message
+        assert 'rally points verified (1 items)' in response.error.message
+
+        crossing = make_route('crossing')
+        crossing.obstacles = [pointed_object('lake', 240.0, 90.0, GEOREF, region=[
+            (230.0, 80.0), (250.0, 80.0), (250.0, 100.0), (230.0, 100.0)])]
+        bridge.route_pub.publish(crossing)
+        refused = bridge.status('crossing', MissionStatus.STATE_FAILED)
+    finally:
+        bridge.close()
+        vehicle.stop()
+    plan = json.loads(Path(status.plan_file).read_text())
+    inclusion, exclusion = plan['geoFence']['polygons']
+    assert inclusion['inclusion'] is True and len(inclusion['polygon']) == 4
+    assert exclusion['inclusion'] is False and 3 <= len(exclusion['polygon']) <= 10 < len(lake)
+    (circle,) = plan['geoFence']['circles']
+    radius = math.ceil(28.0 * max(GEOREF.metres_per_pixel()))
+    assert circle == {'circle': {'center': list(GEOREF.pixel_to_latlon(*tower_px)),
+                                 'radius': float(radius)}, 'inclusion': False, 'version': 1}
+    home = GEOREF.pixel_to_latlon(*HOME_PX)
+    assert plan['rallyPoints'] == {'points': [[*home, 60.0]], 'version': 2}
+    # the vehicle holds what the file says
+    vertices = inclusion['polygon'] + exclusion['polygon']
+    commands = [5001] * 4 + [5002] * len(exclusion['polygon']) + [5004]
+    held = [(item.command, item.x, item.y) for item in vehicle.fence]
+    assert held == [(command, round(lat * 1e7), round(lon * 1e7)) for command, (lat, lon)
+                    in zip(commands, vertices + [circle['circle']['center']])]
+    assert vehicle.fence[-1].param1 == float(radius)
+    assert [(p.command, p.x, p.y, p.z) for p in vehicle.rally] == \
+        [(5100, round(home[0] * 1e7), round(home[1] * 1e7), 60.0)]
+    assert refused.error.code == ErrorCode.LIMIT_VIOLATION
+    assert 'enters obstacle 0 (lake)' in refused.error.message, refused.error.message

@@ -3,6 +3,7 @@
 import json
 import math
 import os
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
@@ -69,7 +70,7 @@ def test_plan_through_qgc_schema_and_mavwp(mission, tmp_path):
     fence = geofence_from_bounds(HOME[0] + 0.001, HOME[1] - 0.001,
                                  HOME[0] - 0.006, HOME[1] + 0.005)
     plan_path = tmp_path / 'm.plan'
-    write_plan(plan_path, mission, fence, firmware='px4')
+    write_plan(plan_path, replace(mission, fence=(fence,)), firmware='px4')
     data = json.loads(plan_path.read_text())
     assert (data['fileType'], data['version']) == ('Plan', 1)
     assert data['mission']['version'] == 2 and data['mission']['firmwareType'] == 12

@@ -45,9 +45,10 @@ def graph(tmp_path_factory, vehicle):
     folder = tmp_path_factory.mktemp('e2e')
     params = yaml.safe_load(open(default_params_file()))
     params['/**/bridge']['ros__parameters']['connection_url'] = vehicle.url
-    # MAVSDK's MissionRawServer takes a fence upload as the mission: fences go to pymavlink
-    # vehicles only (tests/bridge/test_firmware_storage.py)
+    # MAVSDK's MissionRawServer takes a fence (or rally) upload as the mission: fences and rally
+    # points go to pymavlink vehicles only (tests/bridge/test_firmware_storage.py)
     params['/**/bridge']['ros__parameters']['upload_fence'] = False
+    params['/**/bridge']['ros__parameters']['upload_rally'] = False
     with open(folder / 'params.yaml', 'w') as f:
         yaml.safe_dump(params, f)
     namespace = f'/vlpa_e{uuid.uuid4().hex[:6]}'

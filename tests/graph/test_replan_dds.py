@@ -93,8 +93,8 @@ class Flight:
         roots = f'output_roots:=["{tmp}"]'
         params = {
             'bridge': [f'connection_url:={self.vehicle.url}', roots, 'firmware:=px4',
-                       'upload_fence:=false', 'auto_upload:=true', 'link_timeout_s:=1.5',
-                       'item_timeout_s:=0.5', 'retries:=2'],
+                       'upload_fence:=false', 'upload_rally:=false', 'auto_upload:=true',
+                       'link_timeout_s:=1.5', 'item_timeout_s:=0.5', 'retries:=2'],
             'mission': [roots]}
         modules = {'bridge': 'vlpa_bridge.bridge_node', 'mission': 'vlpa_bringup.mission_node'}
         self.processes = {}

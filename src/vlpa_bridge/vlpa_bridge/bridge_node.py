@@ -34,14 +34,17 @@ from sensor_msgs.msg import NavSatFix, NavSatStatus
 from vlpa_interfaces.msg import (ErrorCode, HomePosition, MissionOptions, MissionProgress,
                                  MissionStatus, Route, VehicleState)
 from vlpa_interfaces.srv import ClearMission, StartMission, UploadMission
-from vlpa_planning.conversions import (error, flight_limit, orbit_radii, path_to_latlon,
-                                       returns_home, sortie_path, sortie_ranges)
+from vlpa_planning.conversions import (error, flight_limit, georef_from_msg, orbit_radii,
+                                       path_to_latlon, region_of, returns_home, sortie_path,
+                                       sortie_ranges)
 from vlpa_planning.errors import PlanningError
 from vlpa_planning.ros_common import LATCHED, PipelineSubscription, spin
 
 from vlpa_bridge.builder import MissionOptions as BuildOptions
-from vlpa_bridge.builder import build_mission, check_inside_fence, geofence_from_bounds
+from vlpa_bridge.builder import (ALTITUDE_FRAMES, build_mission, check_inside_fence,
+                                 geofence_from_bounds, height_above_home)
 from vlpa_bridge.errors import BridgeCode, BridgeError
+from vlpa_bridge.fence import Obstacle, exclusion_zones, rally_at_home
 from vlpa_bridge.link import CommandResult, LinkConfig, LinkState, MavlinkLink
 from vlpa_bridge.output_roots import default_roots, resolve_output_dir
 from vlpa_bridge.progress import mission_track, target_progress
@@ -73,6 +76,17 @@ _PARAMS = (
      'mission item (an orbit: its circle) outside the fence is an error'),
     ('upload_fence', True, 'Upload the geofence (MAV_MISSION_TYPE_FENCE, read back) before the '
      'mission; a vehicle that answers UNSUPPORTED gets the mission alone, with a warning'),
+    ('fence_max_vertices', 12, "Most vertices of an obstacle's exclusion polygon: a longer "
+     'outline is simplified outward (the zone still covers the obstacle), never into the '
+     'flight path (then it keeps more, with a warning)'),
+    ('fence_max_items', 64, 'Most fence items the vehicle keeps (PX4: 64; ArduPilot: what its '
+     'fence storage holds); with upload_fence, exclusion polygons are simplified further to '
+     'fit, else the route is refused (LIMIT_VIOLATION)'),
+    ('obstacle_radius_px', 28.0, 'Exclusion circle radius, px, of an obstacle known only as a '
+     "point: the planners' obstacle_radius_px"),
+    ('upload_rally', True, 'Upload the rally point (home, at the cruise altitude; '
+     'MAV_MISSION_TYPE_RALLY, read back) before the mission; a vehicle that answers '
+     'UNSUPPORTED gets the mission without it, and the answer says so'),
     ('link_timeout_s', 3.0, 'No heartbeat for this long means the link is lost, s'),
     ('item_timeout_s', 1.0, 'Wait this long for each mission protocol reply before a retry, s'),
     ('command_timeout_s', 1.5, 'Wait this long for each COMMAND_ACK before a retry, s'),
@@ -232,6 +246,7 @@ class BridgeNode(Node):
         g = route.georef
         fence = geofence_from_bounds(g.nw_lat, g.nw_lon, g.se_lat, g.se_lon,
                                      self.get_parameter('fence_margin_m').value)
+        obstacles = self._obstacles(route)
         missions = []
         radii = orbit_radii(route)
         for k, (first, end) in enumerate(sortie_ranges(route)):
@@ -244,13 +259,47 @@ class BridgeNode(Node):
                 mission = build_mission(home, route_latlon, targets, build_options,
                                         radii[first:end])
                 check_inside_fence(mission, fence)
+                rally_height = height_above_home(
+                    build_options.altitude_m, ALTITUDE_FRAMES[build_options.altitude_frame],
+                    home_alt, 'the rally point altitude')
+                excluded = exclusion_zones(
+                    obstacles, mission, self.get_parameter('fence_max_vertices').value,
+                    max_items=self.get_parameter('fence_max_items').value
+                    if self.get_parameter('upload_fence').value else None,
+                    inclusion_items=len(fence.polygon), first_leg=not route.replanned_from)
             except BridgeError as exc:
                 if len(sortie_ranges(route)) == 1:
                     raise
                 raise BridgeError(exc.code, f'sortie {k + 1}: {exc.message}') from exc
-            missions.append(replace(mission, fence=(fence,),
+            for warning in excluded.warnings:
+                self.get_logger().warning(f'mission {route.mission_id}: {warning}')
+            missions.append(replace(mission, fence=(fence, *excluded.zones),
+                                    rally=(rally_at_home(mission, rally_height),),
                                     target_ids=tuple(route.order[first:end])))
         return missions
+
+    def _obstacles(self, route: Route) -> list[Obstacle]:
+        """The route's obstacles in WGS-84: outlines where they have one, else their point and
+        the planners' obstacle radius (its larger extent where pixels are not square)."""
+        if not route.obstacles:
+            return []
+        try:
+            georef = georef_from_msg(route.georef)
+        except PlanningError as exc:
+            raise BridgeError(BridgeCode.INVALID_INPUT, f'bad route: {exc.message}') from exc
+        radius_m = self.get_parameter('obstacle_radius_px').value * \
+            max(georef.metres_per_pixel())
+        obstacles = []
+        for obstacle in route.obstacles:
+            region = region_of(obstacle)
+            if len(region) >= 3:
+                outline = tuple(georef.pixel_to_latlon(x, y) for x, y in region)
+                obstacles.append(Obstacle(obstacle.label, outline))
+            else:
+                obstacles.append(Obstacle(obstacle.label,
+                                          centre=georef.pixel_to_latlon(obstacle.x, obstacle.y),
+                                          radius_m=radius_m))
+        return obstacles
 
     def _write_files(self, route: Route, missions) -> list[tuple[str, str]]:
         """(plan, waypoints) per sortie: mission.* for one flight, mission_K.* for several.
@@ -268,8 +317,7 @@ class BridgeNode(Node):
         try:
             os.makedirs(folder, exist_ok=True)
             for mission, (plan, waypoints) in zip(missions, zip(staged[::2], staged[1::2])):
-                write_plan(plan, mission, mission.fence[0] if mission.fence else None,
-                           firmware=self.get_parameter('firmware').value)
+                write_plan(plan, mission, firmware=self.get_parameter('firmware').value)
                 write_waypoints(waypoints, mission)
             for path, final in zip(staged, [p for pair in files for p in pair]):
                 os.replace(path, final)
@@ -340,6 +388,8 @@ class BridgeNode(Node):
         self._publish(status, MissionStatus.STATE_UPLOADING, error())
         if not self.get_parameter('upload_fence').value:
             mission = replace(mission, fence=())
+        if not self.get_parameter('upload_rally').value:
+            mission = replace(mission, rally=())
         outcome = self._link.upload(mission,
                                     min_altitude_m=self.get_parameter('min_altitude_m').value,
                                     max_altitude_m=self.get_parameter('max_altitude_m').value,

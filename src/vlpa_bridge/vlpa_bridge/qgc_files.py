@@ -21,9 +21,11 @@ from .mission import (
     MAV_FRAME_GLOBAL_TERRAIN_ALT,
     MAV_FRAME_MISSION,
     MAV_CMD_NAV_WAYPOINT,
+    FenceCircle,
     Geofence,
     Mission,
     MissionItem,
+    RallyPoint,
 )
 
 WPL_HEADER = 'QGC WPL 110'
@@ -176,25 +178,34 @@ def _plan_item(jump_id: int, item: MissionItem) -> dict:
     return entry
 
 
-def plan_dict(mission: Mission, geofence: Geofence | None = None, *,
-              firmware: str = 'ardupilot', cruise_speed_m_s: float = 15.0,
+def _fence_entries(fences) -> dict:
+    """QGC's geoFence lists: polygons and circles, each with its inclusion flag."""
+    polygons, circles = [], []
+    for fence in fences:
+        if isinstance(fence, FenceCircle):
+            circles.append({'circle': {'center': [float(fence.lat), float(fence.lon)],
+                                       'radius': float(fence.radius_m)},
+                            'inclusion': bool(fence.inclusion), 'version': 1})
+        else:
+            polygons.append({'inclusion': bool(fence.inclusion),
+                             'polygon': [[float(lat), float(lon)] for lat, lon in fence.polygon],
+                             'version': 1})
+    return {'circles': circles, 'polygons': polygons, 'version': 2}
+
+
+def plan_dict(mission: Mission, *, firmware: str = 'ardupilot', cruise_speed_m_s: float = 15.0,
               hover_speed_m_s: float = 5.0) -> dict:
-    """The QGC .plan JSON object of `mission`, with an optional fence polygon."""
+    """The QGC .plan JSON object of `mission`, with its fence (`geoFence`: polygons and
+    circles, exclusions with "inclusion": false) and rally points (`rallyPoints`: [lat, lon,
+    altitude above home])."""
     if firmware not in FIRMWARE_TYPES:
         raise BridgeError(BridgeCode.INVALID_INPUT,
                           f'firmware must be one of {sorted(FIRMWARE_TYPES)}, got {firmware!r}')
     frames = {item.frame for item in mission.items} & set(_ALTITUDE_MODE_BY_FRAME)
     global_mode = _ALTITUDE_MODE_BY_FRAME[frames.pop()] if len(frames) == 1 else 0
-    polygons = []
-    if geofence is not None:
-        polygons.append({
-            'inclusion': bool(geofence.inclusion),
-            'polygon': [[float(lat), float(lon)] for lat, lon in geofence.polygon],
-            'version': 1,
-        })
     return {
         'fileType': 'Plan',
-        'geoFence': {'circles': [], 'polygons': polygons, 'version': 2},
+        'geoFence': _fence_entries(mission.fence),
         'groundStation': 'vlpa',
         'mission': {
             'cruiseSpeed': cruise_speed_m_s,
@@ -207,16 +218,15 @@ def plan_dict(mission: Mission, geofence: Geofence | None = None, *,
             'vehicleType': MAV_TYPE_QUADROTOR,
             'version': 2,
         },
-        'rallyPoints': {'points': [], 'version': 2},
+        'rallyPoints': {'points': [[float(p.lat), float(p.lon), float(p.alt)]
+                                   for p in mission.rally], 'version': 2},
         'version': 1,
     }
 
 
-def write_plan(path, mission: Mission, geofence: Geofence | None = None, *,
-               firmware: str = 'ardupilot') -> None:
-    """Write `mission` (and an optional fence) as a QGC .plan file, atomically."""
-    text = json.dumps(plan_dict(mission, geofence, firmware=firmware), indent=4,
-                      allow_nan=False)
+def write_plan(path, mission: Mission, *, firmware: str = 'ardupilot') -> None:
+    """Write `mission` (with its fence and rally points) as a QGC .plan file, atomically."""
+    text = json.dumps(plan_dict(mission, firmware=firmware), indent=4, allow_nan=False)
     atomic_write(path, (text + '\n').encode('utf-8'))
 
 
@@ -280,8 +290,8 @@ def read_plan(path) -> Mission:
     return Mission(home_lat, home_lon, home_alt, items)
 
 
-def read_plan_geofence(path) -> tuple[Geofence, ...]:
-    """The fence polygons of a QGC .plan file (empty when it has none)."""
+def read_plan_geofence(path) -> tuple[Geofence | FenceCircle, ...]:
+    """The fence of a QGC .plan file, polygons then circles (empty when it has none)."""
     fence = _load_plan(path).get('geoFence') or {}
     fences = []
     for i, entry in enumerate(fence.get('polygons', []), start=1):
@@ -290,7 +300,24 @@ def read_plan_geofence(path) -> tuple[Geofence, ...]:
             fences.append(Geofence(polygon, bool(entry.get('inclusion', True))))
         except (KeyError, TypeError, ValueError) as exc:
             raise _file_error(path, f'geoFence polygon {i}: {exc}') from exc
+    for i, entry in enumerate(fence.get('circles', []), start=1):
+        try:
+            lat, lon = (float(v) for v in entry['circle']['center'])
+            fences.append(FenceCircle(lat, lon, float(entry['circle']['radius']),
+                                      bool(entry.get('inclusion', True))))
+        except (KeyError, TypeError, ValueError) as exc:
+            raise _file_error(path, f'geoFence circle {i}: {exc}') from exc
     return tuple(fences)
+
+
+def read_plan_rally(path) -> tuple[RallyPoint, ...]:
+    """The rally points of a QGC .plan file (empty when it has none)."""
+    rally = _load_plan(path).get('rallyPoints') or {}
+    try:
+        return tuple(RallyPoint(*(float(v) for v in point))
+                     for point in rally.get('points', []))
+    except (TypeError, ValueError) as exc:
+        raise _file_error(path, f'rallyPoints: {exc}') from exc
 
 
 def read_mission_file(path) -> Mission:
