@@ -14,9 +14,10 @@ from pymavlink import mavwp  # noqa: E402
 from vlpa_bridge.builder import MissionOptions, build_mission, geofence_from_bounds  # noqa: E402
 from vlpa_bridge.errors import BridgeCode, BridgeError  # noqa: E402
 from vlpa_bridge import qgc_files  # noqa: E402
+from vlpa_bridge.mission import FenceCircle, Geofence, RallyPoint  # noqa: E402
 from vlpa_bridge.qgc_files import (  # noqa: E402
-    read_mission_file, read_plan, read_plan_geofence, read_waypoints, write_plan,
-    write_waypoints)
+    read_mission_file, read_plan, read_plan_geofence, read_plan_rally, read_waypoints,
+    write_plan, write_waypoints)
 
 from bridge_helpers import HOME  # noqa: E402
 
@@ -233,3 +234,26 @@ def test_all_human_benchmark_plans_parse():
         counts[path.parent.name] = counts.get(path.parent.name, 0) + len(mission.items)
     assert counts == {'human': 425, 'human_avoid_lakes': 430}
     assert b'\r\n' in (BENCHMARK / 'human_avoid_lakes' / '3.waypoints').read_bytes()
+
+
+def test_plan_keeps_exclusions_circles_and_rally_points(mission, tmp_path):
+    inclusion = geofence_from_bounds(HOME[0] + 0.001, HOME[1] - 0.001,
+                                     HOME[0] - 0.006, HOME[1] + 0.005)
+    lake = Geofence(((HOME[0] - 0.002, HOME[1]), (HOME[0] - 0.002, HOME[1] + 0.001),
+                     (HOME[0] - 0.003, HOME[1] + 0.0005)), inclusion=False)
+    tower = FenceCircle(HOME[0] - 0.004, HOME[1] + 0.002, 42.0)
+    rally = RallyPoint(HOME[0], HOME[1], 100.0)
+    path = tmp_path / 'm.plan'
+    write_plan(path, replace(mission, fence=(inclusion, lake, tower), rally=(rally,)))
+    data = json.loads(path.read_text())
+    assert data['geoFence']['version'] == 2
+    assert [(p['inclusion'], len(p['polygon']), p['version'])
+            for p in data['geoFence']['polygons']] == [(True, 4, 1), (False, 3, 1)]
+    assert data['geoFence']['polygons'][1]['polygon'] == [list(v) for v in lake.polygon]
+    assert data['geoFence']['circles'] == [
+        {'circle': {'center': [tower.lat, tower.lon], 'radius': 42.0}, 'inclusion': False,
+         'version': 1}]
+    assert data['rallyPoints'] == {'points': [[HOME[0], HOME[1], 100.0]], 'version': 2}
+    assert read_plan_geofence(path) == (inclusion, lake, tower)
+    assert read_plan_rally(path) == (rally,)
+    assert_items_equal(mission.items, read_plan(path).items, tol=0.0)
