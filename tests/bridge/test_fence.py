@@ -163,7 +163,7 @@ def test_a_point_obstacle_is_a_circle_and_orbits_count():
     assert exclusion_zones([circle], wide, 12).zones == (FenceCircle(*centre, 41.0),)
 
 
-def test_the_vehicle_limit_lowers_the_cap_or_refuses():
+def test_the_vehicle_limit_lowers_the_cap_then_leaves_the_farthest_zones_off():
     lakes = [make_tile(seed)[1].lakes[0] for seed in (1, 2, 3)]
     obstacles = [Obstacle('lake', tuple(latlon(x, y) for x, y in lake)) for lake in lakes]
     mission = mission_through((506, 6), (506, 506), (6, 506))
@@ -172,10 +172,24 @@ def test_the_vehicle_limit_lowers_the_cap_or_refuses():
     tight = exclusion_zones(obstacles, mission, 12, max_items=4 + 3 * 6, inclusion_items=4)
     assert [len(z.polygon) <= 6 for z in tight.zones] == [True] * 3
     assert sum(len(z.polygon) for z in tight.zones) <= 18
-    with pytest.raises(BridgeError) as refused:
-        exclusion_zones(obstacles, mission, 12, max_items=4 + 8, inclusion_items=4)
-    assert refused.value.code == BridgeCode.LIMIT_VIOLATION
-    assert 'the vehicle keeps 12 (fence_max_items)' in refused.value.message
+    full = exclusion_zones(obstacles, mission, 12, max_items=4 + 8, inclusion_items=4)
+    assert 4 + sum(len(z.polygon) for z in full.zones) <= 12 and 1 <= len(full.zones) < 3
+    assert any('left off the on-board fence: the vehicle keeps 12 fence items' in w
+               for w in full.warnings)
+    # the zones kept are the nearest to the flight path (pixel geometry of the test's own)
+    flown = [np.array(p, float) for p in ((506, 6), (506, 506), (6, 506))]
+
+    def gap(lake):
+        return min(np.min(np.abs(np.cross(b - a, lake - a)) / np.linalg.norm(b - a))
+                   for a, b in zip(flown, flown[1:]))
+
+    def lake_of(zone):
+        centre = np.mean(zone.polygon, axis=0)
+        return min(range(3), key=lambda k: np.linalg.norm(
+            np.mean([latlon(x, y) for x, y in lakes[k]], axis=0) - centre))
+    kept = {lake_of(z) for z in full.zones}
+    assert max(gap(lakes[k].astype(float)) for k in kept) <= \
+        min(gap(lakes[k].astype(float)) for k in set(range(3)) - kept)
 
 
 def test_a_replanned_mission_is_not_judged_by_its_takeoff_leg():

@@ -286,9 +286,10 @@ def exclusion_zones(obstacles: Sequence[Obstacle], mission: Mission, max_vertice
                     first_leg: bool = True) -> Exclusions:
     """An exclusion zone per obstacle for `mission` (module docstring). `max_items`: the most
     fence items the vehicle keeps, the `inclusion_items` of the inclusion fence included; while
-    the zones need more, their vertex cap is lowered, down to 3. Raises BridgeError:
+    the zones need more, their vertex cap is lowered, down to 3, and past that the zones
+    farthest from the flight path are left off, with a warning. Raises BridgeError:
     INVALID_INPUT for a bad obstacle or cap, LIMIT_VIOLATION when the flight path enters an
-    obstacle or the zones cannot fit `max_items`."""
+    obstacle."""
     if max_vertices < MIN_VERTICES:
         raise BridgeError(BridgeCode.INVALID_INPUT,
                           f'fence_max_vertices must be at least {MIN_VERTICES}, got '
@@ -329,17 +330,20 @@ def exclusion_zones(obstacles: Sequence[Obstacle], mission: Mission, max_vertice
         polygons = {k: simplify_outward(points, cap, flight) if len(points) > cap else points
                     for k, points in outlines.items()}
         total = inclusion_items + len(circles) + sum(len(p) for p in polygons.values())
-        if max_items is None or total <= max_items:
+        if max_items is None or total <= max_items or cap == MIN_VERTICES:
             break
-        if cap == MIN_VERTICES:
-            raise BridgeError(BridgeCode.LIMIT_VIOLATION,
-                              f'the geofence needs {total} items with its '
-                              f'{len(outlines) + len(circles)} exclusion zones at '
-                              f'{MIN_VERTICES} vertices at most, the vehicle keeps {max_items} '
-                              '(fence_max_items): fewer obstacles, or upload_fence false')
         cap -= 1
     zones, warnings = [], []
+    left_off = _left_off(polygons, circles, plane, flight, max_items - total) \
+        if max_items is not None and total > max_items else set()
+    if left_off:
+        warnings.append(f'{len(left_off)} of {len(outlines) + len(circles)} obstacles, the '
+                        'farthest from the flight path, are left off the on-board fence: the '
+                        f'vehicle keeps {max_items} fence items (fence_max_items); the route '
+                        'avoids them all the same')
     for k, obstacle in enumerate(obstacles):
+        if k in left_off:
+            continue
         if k in circles:
             zones.append(circles[k])
         elif polygons[k] is outlines[k]:
@@ -352,6 +356,28 @@ def exclusion_zones(obstacles: Sequence[Obstacle], mission: Mission, max_vertice
                                 'reach the flight path')
             zones.append(Geofence(tuple(plane.latlon(*p) for p in points), inclusion=False))
     return Exclusions(tuple(zones), tuple(warnings))
+
+
+def _left_off(polygons: dict, circles: dict, plane: _Plane, flight: _Flight,
+              excess: int) -> set[int]:
+    """The zones to leave off a fence `excess` items too long (excess < 0): the farthest
+    from the flight path first (distance of their nearest vertex or circle edge)."""
+    def distance(k: int) -> float:
+        if k in circles:
+            points, radius = [plane.xy(circles[k].lat, circles[k].lon)], circles[k].radius_m
+        else:
+            points, radius = polygons[k], 0.0
+        legs = min(_distance_to_segment(p, a, b) for p in points for a, b, _ in flight.legs)
+        rings = [abs(math.dist(p, c) - r) for p in points for c, r, _ in flight.rings]
+        return min([legs] + rings) - radius
+    size = {k: 1 for k in circles} | {k: len(p) for k, p in polygons.items()}
+    dropped, freed = set(), 0
+    for k in sorted(size, key=distance, reverse=True):
+        if freed >= -excess:
+            break
+        dropped.add(k)
+        freed += size[k]
+    return dropped
 
 
 def rally_at_home(mission: Mission, height_m: float) -> RallyPoint:

@@ -61,6 +61,11 @@
     max_items: 700
     fence_margin_m: 30.0
     upload_fence: true
+    # Obstacles are fence exclusion zones of at most this many vertices (simplified outward);
+    # the whole fence at most fence_max_items (ArduPilot FENCE_TOTAL). Home is the rally point.
+    fence_max_vertices: 12
+    fence_max_items: 64
+    upload_rally: true
     link_timeout_s: 3.0
     item_timeout_s: 1.0
     command_timeout_s: 1.5
