@@ -17,6 +17,7 @@
   <exec_depend>python3-numba</exec_depend>
   <exec_depend>python3-geographiclib</exec_depend>
   <exec_depend>python3-pyproj</exec_depend>
+  <!-- pyvrp: pip only (no rosdep key); requirements.txt pins it -->
   <!-- fast-tsp (the reference TSP solver of the benchmark) comes from pip: requirements.txt -->
   <test_depend>python3-pytest</test_depend>
 

@@ -83,3 +83,26 @@ def test_bad_arguments():
         with pytest.raises(PlanningError) as info:
             sorties.plan_sorties(*args)
         assert info.value.code == PlanningCode.INVALID_INPUT
+
+
+def test_many_short_flights_beat_the_cut_tour_and_repeat_exactly():
+    """Flights of a quarter of the area's span from a corner: the cut of one tour zig-zags,
+    a vehicle-routing plan (PyVRP) fans out; the same input gives the same plan."""
+    rng = np.random.default_rng(8)
+    dist = _matrix([(0.0, 0.0)] + [tuple(p) for p in rng.uniform(0, 4000, (150, 2))])
+    limit = 2.6 * float(dist[0].max())
+    plan = sorties.plan_sorties(dist, limit)
+    assert plan.code == PlanningCode.SUCCESS and not plan.capped
+    cut = sorties.split_tour(dist, np.zeros(150), tsp.solve(dist, True).order, limit)
+    cut_length = sum(sorties.sortie_length(dist, np.zeros(150), p) for p in cut)
+    assert plan.total_length < 0.95 * cut_length, (plan.total_length, cut_length)
+    assert max(plan.lengths) <= limit
+    assert sorties.plan_sorties(dist, limit).sorties == plan.sorties
+
+
+def test_out_of_range_targets_are_counted_and_the_first_named():
+    points = [(0, 0)] + [(5000 + k, 0) for k in range(25)] + [(10, 0)]
+    plan = sorties.plan_sorties(_matrix(points), 1000.0)
+    assert plan.code == PlanningCode.NO_VALID_PATH
+    assert 'returns from target 0 (10000.0' in plan.message
+    assert plan.message.endswith('and 5 more of 26') and 'target 25' not in plan.message

@@ -301,9 +301,10 @@ def order_sorties(home_px, targets_px, grid: ObstacleGrid, limit: float, visit_l
                   neighbours: Optional[int] = NEIGHBOURS) -> OrderResult:
     """The targets in closed flights from home, each at most `limit` long: its legs (path
     lengths as `order_targets` estimates them) plus its targets' `visit_lengths` (e.g.
-    `sorties.orbit_length`; default 0), by `sorties.plan_sorties`. Lower bounds on the chosen
-    legs are replaced by path lengths, and the targets split again when that puts a flight over
-    the limit (SPLIT_ROUNDS at most; `refine_sorties` then cuts what is still over). A target
+    `sorties.orbit_length`; default 0), by `sorties.plan_sorties`, with and without PyVRP.
+    Lower bounds on each plan's legs are replaced by path lengths; the shortest plan within the
+    limit on them is kept, and when none is the targets are split again (SPLIT_ROUNDS at most;
+    `refine_sorties` then cuts what is still over). A target
     whose own round trip exceeds the limit is NO_VALID_PATH naming it and its lengths."""
     warnings: list = []
     try:
@@ -315,15 +316,28 @@ def order_sorties(home_px, targets_px, grid: ObstacleGrid, limit: float, visit_l
     pts = tuple(stops[1:])
     visit = np.zeros(len(pts)) if visit_lengths is None else \
         np.asarray(visit_lengths, np.float64)
+    best = None  # the shortest plan whose flights, their legs searched, are within the limit
     for _ in range(SPLIT_ROUNDS):
-        plan = sorties.plan_sorties(dist, limit, visit, time_budget_s, method)
-        if plan.code != PlanningCode.SUCCESS:
-            return OrderResult(plan.code, plan.message, targets_px=pts,
-                               warnings=tuple(warnings))
-        for part in plan.sorties:
-            _correct_legs(search, stops, dist, exact, _route_nodes(part, True), smooth)
-        if all(sorties.sortie_length(dist, visit, p) <= limit for p in plan.sorties):
+        # PyVRP's plan packs flights tight on lower bounds: the cut tour is tried beside it
+        for routing in (True, False):
+            plan = sorties.plan_sorties(dist, limit, visit, time_budget_s, method, routing)
+            if plan.code != PlanningCode.SUCCESS:
+                return OrderResult(plan.code, plan.message, targets_px=pts,
+                                   warnings=tuple(warnings))
+            for part in plan.sorties:
+                _correct_legs(search, stops, dist, exact, _route_nodes(part, True), smooth)
+            # corrections only lengthen lower bounds: a plan within the limit on its own
+            # searched legs stays so
+            lengths = [sorties.sortie_length(dist, visit, p) for p in plan.sorties]
+            if max(lengths) <= limit and (best is None or sum(lengths) < best[0]):
+                best = (sum(lengths), plan)
+        if best is not None:
             break
+    plan = plan if best is None else best[1]
+    if plan.capped:
+        warnings.append(f'sortie search cut by its wall-clock cap ({tsp.CAP_FACTOR:g} x the '
+                        f'{time_budget_s} s budget) before its counted work ended; the sorties '
+                        'may vary with machine load')
     order = tuple(t for part in plan.sorties for t in part)
     legs = tuple(float(dist[a, b]) for part in plan.sorties
                  for a, b in zip(_route_nodes(part, True), _route_nodes(part, True)[1:]))

@@ -2,22 +2,38 @@
 
 A sortie's length counts its legs as flown (the matrix entries: path lengths, home at index 0)
 and the work at each target it visits (`visit_lengths`, e.g. `orbit_length` of a fly-around).
-One closed tour through every target (`tsp.solve`, the giant tour) is cut into consecutive
-runs by Prins' split: the shortest path over the tour order in the graph whose edge i -> j is
-the sortie home, t(i+1) .. t(j), home, kept only when that sortie is within the limit; that
-is the best cut of this order into feasible sorties (least total length). Each sortie is then
-ordered again on its own (the shorter of that and its order in the tour is kept, so the
-limit still holds). Cost: the TSP, then O(N * s) for the split, s the most targets a sortie
-can hold.
+The closed tour through every target (`tsp.solve`) is the plan when it fits the limit: one
+flight. Else two plans are made and the shorter kept:
+- PyVRP's (pyvrp.org: iterated local search for vehicle routing), the distance-constrained VRP
+  with home as the depot, seeded and stopped by its iteration count, so the same input gives
+  the same plan (a wall-clock cap, tsp.CAP_FACTOR x the budget, is a safety net that says so:
+  `capped`);
+- that tour cut into consecutive runs by Prins' split (`split_tour`: the shortest path over
+  the tour order in the graph whose edge i -> j is the sortie home, t(i+1) .. t(j), home, kept
+  only when within the limit: the best cut of this order), which PyVRP beats by 3-25 % (`vlpa
+  bench sorties`).
+Each sortie is then ordered again on its own (the shorter of that and its order is kept, so
+the limit still holds).
 """
 
 import math
 from dataclasses import dataclass
 
 import numpy as np
+import pyvrp
+from pyvrp.stop import MaxIterations, MaxRuntime, MultipleCriteria
 
 from vlpa_planning import tsp
 from vlpa_planning.errors import PlanningCode, PlanningError
+
+NAMED = 20  # targets an error names one by one
+DECIMETRES = 10.0  # PyVRP's integer distances
+UNREACHABLE_M = 1e9
+# PyVRP's iterations: about this many targets x iterations per second of budget here (2 cores)
+ITERATIONS_PER_S = 250_000
+MIN_ITERATIONS, MAX_ITERATIONS = 20, 5000
+CAP_SLACK_S = 1.0
+SEED = 1
 
 
 @dataclass(frozen=True)
@@ -30,6 +46,7 @@ class SortiePlan:
     sorties: tuple[tuple[int, ...], ...] = ()
     lengths: tuple[float, ...] = ()
     total_length: float = 0.0
+    capped: bool = False  # a wall-clock cap cut a search short: may vary with machine load
 
 
 def orbit_length(radius: float, turns: float) -> float:
@@ -71,11 +88,14 @@ def split_tour(dist: np.ndarray, visit: np.ndarray, tour, limit: float) -> list[
 
 
 def plan_sorties(dist, limit: float, visit_lengths=None, time_budget_s: float = 0.3,
-                 method: str = 'auto') -> SortiePlan:
+                 method: str = 'auto', routing: bool = True) -> SortiePlan:
     """Closed sorties from home (index 0 of the (N+1)x(N+1) symmetric matrix `dist`) covering
     every target once, each at most `limit` long. visit_lengths: per target (default 0).
-    A target whose own round trip (there, its visit, back) exceeds the limit fails the call
-    with NO_VALID_PATH naming it and that length; bad arguments raise PlanningError."""
+    The closed tour through every target when it fits the limit (one flight); else the
+    shorter of PyVRP's plan (routing False: not made) and the split of that tour, each sortie
+    re-ordered (module docstring). A target whose own round trip (there, its visit, back)
+    exceeds the limit fails the call with NO_VALID_PATH naming it and that length; bad
+    arguments raise PlanningError."""
     dist = np.asarray(dist, np.float64)
     n = dist.shape[0] - 1 if dist.ndim == 2 else -1
     if n < 0 or dist.shape != (n + 1, n + 1):
@@ -93,18 +113,70 @@ def plan_sorties(dist, limit: float, visit_lengths=None, time_budget_s: float = 
     far = [i for i in range(n) if not alone[i] <= limit]
     if far:
         named = ', '.join(f'target {i} ({alone[i]:.1f}: {dist[0, i + 1]:.1f} from home)'
-                          for i in far)
+                          for i in far[:NAMED])
+        more = f' and {len(far) - NAMED} more of {n}' if len(far) > NAMED else ''
         return SortiePlan(PlanningCode.NO_VALID_PATH,
-                          f'no flight of at most {limit:.1f} reaches and returns from {named}')
-    tour = tsp.solve(dist, True, method, time_budget_s).order
-    sorties, lengths = [], []
-    for part in split_tour(dist, visit, tour, limit):
-        nodes = [0] + [t + 1 for t in part]
-        own = [part[i] for i in tsp.solve(dist[np.ix_(nodes, nodes)], True, method,
-                                          time_budget_s).order]
-        part = min((part, own), key=lambda p: sortie_length(dist, visit, p))
-        sorties.append(tuple(int(t) for t in part))
-        lengths.append(sortie_length(dist, visit, part))
+                          f'no flight of at most {limit:.1f} reaches and returns from '
+                          f'{named}{more}')
+    tour = tsp.solve(dist, True, method, time_budget_s)
+    capped = tour.capped
+    if tour.cost + visit.sum() <= limit:
+        candidates = [[list(tour.order)]]
+    else:
+        routed = _vrp(dist, visit, limit, time_budget_s) if routing else _Routed([], False)
+        capped |= routed.capped
+        candidates = [split_tour(dist, visit, tour.order, limit)] + \
+            ([routed.sorties] if routed.sorties else [])
+    best = None
+    for plan in candidates:
+        parts = []
+        for part in plan:
+            nodes = [0] + [t + 1 for t in part]
+            own = tsp.solve(dist[np.ix_(nodes, nodes)], True, method, time_budget_s)
+            capped |= own.capped
+            parts.append(min((list(part), [part[i] for i in own.order]),
+                             key=lambda p: sortie_length(dist, visit, p)))
+        lengths = [sortie_length(dist, visit, p) for p in parts]
+        if best is None or sum(lengths) < sum(best[1]):
+            best = (parts, lengths)
+    parts, lengths = best
     return SortiePlan(PlanningCode.SUCCESS,
-                      f'{n} targets in {len(sorties)} sortie(s) of at most {limit:.1f}, total '
-                      f'{sum(lengths):.1f}', tuple(sorties), tuple(lengths), float(sum(lengths)))
+                      f'{n} targets in {len(parts)} sortie(s) of at most {limit:.1f}, total '
+                      f'{sum(lengths):.1f}', tuple(tuple(int(t) for t in p) for p in parts),
+                      tuple(lengths), float(sum(lengths)), capped)
+
+
+@dataclass(frozen=True)
+class _Routed:
+    sorties: list[list[int]]
+    capped: bool
+
+
+def _vrp(dist: np.ndarray, visit: np.ndarray, limit: float, time_budget_s: float) -> _Routed:
+    """PyVRP's plan: the distance-constrained VRP with a vehicle per target, each target's
+    visit on the edges into it, in whole decimetres rounded up (so a plan within the limit in
+    decimetres is within it in metres), for ITERATIONS_PER_S x the budget / N iterations;
+    the wall clock stops it at tsp.CAP_FACTOR x the budget (capped). No sorties when it
+    finds no plan within the limit."""
+    n = dist.shape[0] - 1
+    into = np.concatenate([[0.0], visit])
+    edges = dist + into[None, :]
+    edges[~np.isfinite(edges)] = UNREACHABLE_M
+    matrix = np.ceil(edges * DECIMETRES).astype(np.int64)
+    np.fill_diagonal(matrix, 0)
+    data = pyvrp.ProblemData(
+        locations=[pyvrp.Location(0, 0) for _ in range(n + 1)],
+        clients=[pyvrp.Client(k + 1) for k in range(n)], depots=[pyvrp.Depot(0)],
+        vehicle_types=[pyvrp.VehicleType(num_available=n,
+                                         max_distance=int(math.floor(limit * DECIMETRES)))],
+        distance_matrices=[matrix], duration_matrices=[np.zeros_like(matrix)])
+    iterations = min(MAX_ITERATIONS,
+                     max(MIN_ITERATIONS, int(ITERATIONS_PER_S * time_budget_s / n)))
+    stop = MultipleCriteria([MaxIterations(iterations),
+                             MaxRuntime(tsp.CAP_FACTOR * time_budget_s + CAP_SLACK_S)])
+    result = pyvrp.solve(data, stop=stop, seed=SEED, display=False)
+    capped = result.num_iterations < iterations
+    if not result.best.is_feasible():
+        return _Routed([], capped)
+    return _Routed([[a.idx for a in route if a.is_client()] for route in result.best.routes()],
+                   capped)

@@ -1,4 +1,4 @@
-"""`vlpa bench sorties`: our sortie split against PyVRP on the same distances.
+"""`vlpa bench sorties`: the sortie planner against the cut tour and PyVRP alone, same distances.
 
 Scenes are `vlpa bench area`'s (lakes over ~12 % of the area, targets half in villages, home at
 10 %, 5 px cells); the distances are the planner's own estimate (`planner.estimate_distances`:
@@ -6,14 +6,14 @@ grid path lengths to each target's nearest neighbours, straight lengths elsewher
 target's visit a 30 m orbit (2 pi r). The flight limit is a fifth of the closed tour through
 every target (at least 2.5 times the farthest round trip), so a plan has about six sorties.
 
-- `vlpa`: `sorties.plan_sorties` (one closed tour, Prins' split, each sortie re-ordered), at
-  the TSP budget given (deterministic, counted work);
-- `pyvrp`: PyVRP's hybrid genetic search (a distance-constrained VRP: `max_distance`, the
-  visits folded into the edges into each target, metres x 10 as integers), seed 1, for each
-  time limit given; its best (the longest limit) is the reference of the gap column.
+- `vlpa`: `sorties.plan_sorties` at each budget given (the shorter of PyVRP's plan, stopped
+  by a counted number of iterations, and the cut tour; each sortie re-ordered);
+- `cut tour`: the planner before PyVRP: one closed tour cut by Prins' split
+  (`sorties.split_tour`), each sortie re-ordered, at the same budgets;
+- `pyvrp`: PyVRP alone (the visits folded into the edges into each target, decimetres as
+  integers), seed 1, for each time limit given; the longest is the gap column's reference.
 
-PyVRP is not a dependency: install it to compare (`pip install pyvrp`); without it only our
-rows print. Every plan is checked: each target once, each sortie within the limit.
+Every plan is checked: each target once, each sortie within the limit.
 """
 import argparse
 import os
@@ -64,12 +64,26 @@ def ours(dist, visit, limit, budget_s):
     return plan.sorties
 
 
+def cut_tour(dist, visit, limit, budget_s):
+    tour = tsp.solve(dist, True, 'auto', budget_s).order
+    plan = []
+    for part in sorties.split_tour(dist, visit, tour, limit):
+        nodes = [0] + [t + 1 for t in part]
+        own = [part[i] for i in tsp.solve(dist[np.ix_(nodes, nodes)], True, 'auto',
+                                          budget_s).order]
+        plan.append(min(part, own, key=lambda p: sorties.sortie_length(dist, visit, p)))
+    return plan
+
+
 def pyvrp_plan(dist, visit, limit, seconds):
     from pyvrp import Model
     from pyvrp.stop import MaxRuntime
     n = dist.shape[0] - 1
     model = Model()
-    locations = [model.add_depot(x=0, y=0)] + [model.add_client(x=0, y=0) for _ in range(n)]
+    locations = [model.add_location(x=0, y=0) for _ in range(n + 1)]
+    model.add_depot(locations[0])
+    for location in locations[1:]:
+        model.add_client(location)
     model.add_vehicle_type(num_available=n, max_distance=int(limit * SCALE))
     into = np.concatenate([[0.0], visit])
     edges = np.floor((dist + into[None, :]) * SCALE).astype(np.int64)
@@ -80,7 +94,8 @@ def pyvrp_plan(dist, visit, limit, seconds):
     result = model.solve(stop=MaxRuntime(seconds), seed=1, display=False)
     if not result.is_feasible():
         raise RuntimeError('PyVRP found no feasible plan')
-    return tuple(tuple(int(v) - 1 for v in route.visits()) for route in result.best.routes())
+    # a route's activities: its depots and clients, a client's idx counting clients from 0
+    return tuple(tuple(a.idx for a in route if a.is_client()) for route in result.best.routes())
 
 
 def main(argv=None):
@@ -96,12 +111,7 @@ def main(argv=None):
     print(f'# vlpa sorties bench: {platform.node()}, {os.cpu_count()} cores, load '
           f'{os.getloadavg()[0]:.1f}; {ORBIT_M:g} m orbits, limit = tour / 5')
     planner.warm_up()
-    try:
-        import pyvrp  # noqa: F401
-        limits = args.pyvrp
-    except ImportError:
-        print('PyVRP is not installed (pip install pyvrp): our rows only')
-        limits = []
+    limits = args.pyvrp
     print('| px | N | limit km | solver | time s | sorties | total km | gap % |')
     print('| --- | --- | --- | --- | --- | --- | --- | --- |')
     for size, n in SCENES[:1] if args.quick else SCENES:
@@ -109,6 +119,7 @@ def main(argv=None):
         limit = flight_limit(dist, visit)
         rows = []
         for name, solve, budgets in (('vlpa', ours, args.budgets),
+                                     ('cut tour', cut_tour, args.budgets),
                                      ('pyvrp', pyvrp_plan, limits)):
             for budget in budgets:
                 started = time.perf_counter()
@@ -116,7 +127,7 @@ def main(argv=None):
                 took = time.perf_counter() - started
                 rows.append((f'{name} {budget:g} s', took, len(plan),
                              check(plan, n, dist, visit, limit)))
-        reference = rows[-1][3] if limits else min(r[3] for r in rows)
+        reference = rows[-1][3]
         for solver, took, count, total in rows:
             print(f'| {size} | {n} | {limit / 1000:.2f} | {solver} | {took:.2f} | {count} | '
                   f'{total / 1000:.2f} | {100 * (total / reference - 1):+.2f} |', flush=True)
