@@ -1,10 +1,11 @@
 """A refined route as RViz markers (visualization_msgs/MarkerArray in `map`, origin at home).
 
-Namespaces: `targets` (a sphere per visited target and its visiting number above it), `orbits`
-(the fly-around circle of each target), `obstacles` (each obstacle's outline, or a circle of
-the point radius where only a point is known), `fence` (the tile bounds, which the .plan's
-geofence also uses) and `home`. The first marker deletes every earlier one, so RViz shows one
-mission at a time.
+Namespaces: `targets` (a sphere per visited target, in its sortie's colour, and its visiting
+number above it), `sorties` (each flight's path, home to home, in its own colour: the `path`
+topic carries only the first), `orbits` (the fly-around circle of each target), `obstacles`
+(each obstacle's outline, or a circle of the point radius where only a point is known),
+`fence` (the tile bounds, which the .plan's geofence also uses) and `home`. The first marker
+deletes every earlier one, so RViz shows one mission at a time.
 """
 import math
 
@@ -13,7 +14,7 @@ from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker, MarkerArray
 from vlpa_interfaces.msg import Route
 
-from vlpa_planning.conversions import MAP_FRAME, orbit_radii, region_of
+from vlpa_planning.conversions import MAP_FRAME, orbit_radii, region_of, sortie_path, sortie_ranges
 from vlpa_planning.geo import AnyGeoReference, LocalFrame
 
 _TARGET = ColorRGBA(r=1.0, g=0.55, b=0.0, a=1.0)
@@ -22,6 +23,10 @@ _OBSTACLE = ColorRGBA(r=0.1, g=0.4, b=1.0, a=1.0)
 _FENCE = ColorRGBA(r=1.0, g=0.1, b=0.1, a=0.8)
 _HOME = ColorRGBA(r=0.1, g=0.8, b=0.2, a=1.0)
 _WHITE = ColorRGBA(r=1.0, g=1.0, b=1.0, a=1.0)
+# Sortie k's colour, cycling (route.png's order): the first is a single flight's.
+SORTIE_COLOURS = tuple(ColorRGBA(r=r, g=g, b=b, a=1.0) for r, g, b in (
+    (0.9, 0.3, 1.0), (0.0, 0.8, 1.0), (0.0, 1.0, 0.6), (0.3, 0.85, 0.3), (0.25, 0.35, 1.0),
+    (0.9, 0.9, 0.0), (1.0, 0.45, 0.7), (1.0, 0.15, 0.15)))
 _CIRCLE_SEGMENTS = 36
 
 
@@ -50,9 +55,17 @@ def route_markers(route: Route, georef: AnyGeoReference, obstacle_radius_px: flo
         return marker
 
     radii = orbit_radii(route)
+    sortie_of = [k for k, (first, end) in enumerate(sortie_ranges(route))
+                 for _ in range(first, end)]
+    for k in range(len(sortie_ranges(route))):
+        poses, _targets = sortie_path(route, k)
+        add('sorties', Marker.LINE_STRIP, SORTIE_COLOURS[k % len(SORTIE_COLOURS)],
+            points=[p.pose.position for p in poses]).scale.x = 0.3 * size
     for number, pose_index in enumerate(route.target_pose_index, start=1):
         centre = route.path.poses[pose_index].pose.position
-        add('targets', Marker.SPHERE, _TARGET).pose.position = centre
+        colour = SORTIE_COLOURS[sortie_of[number - 1] % len(SORTIE_COLOURS)] \
+            if len(route.sortie_starts) > 1 else _TARGET
+        add('targets', Marker.SPHERE, colour).pose.position = centre
         label = add('targets', Marker.TEXT_VIEW_FACING, _WHITE, text=str(number))
         label.pose.position = Point(x=centre.x, y=centre.y, z=centre.z + 2.0 * size)
         radius = radii[number - 1]
