@@ -58,9 +58,11 @@ _PARAMS = (
     ('obstacle_radius_px', 28.0, 'Obstacle disc radius where no region can be grown, pixels'),
     ('image_roots', EVERYWHERE, 'Folders image_path may name (real paths); default /: any'),
     ('window_px', 0, 'Side of the windows an image is pointed at in, pixels of the image (an '
-     'image no larger is one window); 0: what the backend sees well (classical: 1.5 km)'),
+     'image no larger is one window; at least 64); 0: what the backend sees well (classical: '
+     '1.5 km)'),
     ('window_overlap_px', -1, 'Overlap of neighbouring windows, pixels; an object on a seam '
-     'is seen whole where it reaches less than half of it from its point; < 0: the backend\'s'),
+     'is seen whole where it reaches less than half of it from its point; at most half a '
+     'window; -1: the backend\'s'),
     ('window_workers', 1, 'Windows pointed at at once, of one request or of several (more for '
      'a remote inference server that serves requests in parallel)'),
     ('max_area_px', MAX_AREA_PX, 'Largest GeoTIFF, in pixels, a request may name; larger '
@@ -146,6 +148,10 @@ _READ_AT_START = {'backend', 'model', 'device', 'dtype', 'load_in_4bit', 'allow_
                   'trust_remote_code', 'remote_url', 'remote_reply_format', 'detector_threshold',
                   'instruction_parser', 'instruction_model', 'image_roots', 'window_workers'}
 _PROGRESS_QOS = 10
+_RANGES = {'window_workers': IntegerRange(from_value=1, to_value=64),
+           'window_px': IntegerRange(from_value=0, to_value=1 << 16),
+           'window_overlap_px': IntegerRange(from_value=-1, to_value=1 << 12)}
+MIN_WINDOW_PX = 64
 
 
 class PointingNode(Node):
@@ -155,8 +161,7 @@ class PointingNode(Node):
         for name, default, description in _PARAMS:
             self.declare_parameter(name, default, ParameterDescriptor(
                 description=description, read_only=name in _READ_AT_START,
-                integer_range=[IntegerRange(from_value=1, to_value=64)]
-                if name == 'window_workers' else []))
+                integer_range=[_RANGES[name]] if name in _RANGES else []))
         self._scheduler = FairScheduler(self.get_parameter('window_workers').value, 'pointing')
         # the input before the output: a client that sees it and publishes is live input
         self._input = PipelineSubscription(self, MissionRequest, 'mission_request',
@@ -232,7 +237,7 @@ class PointingNode(Node):
         metres_per_px = None if georef is None else \
             math.sqrt(math.prod(georef.metres_per_pixel()))
         window_px, overlap_px = backend.windowing(metres_per_px)
-        window_px = self.get_parameter('window_px').value or window_px
+        window_px = max(self.get_parameter('window_px').value or window_px, MIN_WINDOW_PX)
         overlap = self.get_parameter('window_overlap_px').value
         overlap_px = min(overlap if overlap >= 0 else overlap_px, window_px // 2)
         try:
