@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import rclpy
 from rclpy.action import ActionServer, CancelResponse
 from rclpy.action.server import ServerGoalHandle
-from rclpy.callback_groups import ReentrantCallbackGroup
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, qos_profile_sensor_data
 from rcl_interfaces.msg import IntegerRange, ParameterDescriptor
@@ -117,13 +117,16 @@ class MissionNode(Node):
         self._vehicle_fix: tuple[NavSatFix | None, float] = (None, 0.0)  # with its arrival
         self._replanning = threading.Lock()
         self._route_pub = self.create_publisher(Route, 'route/refined', LATCHED)
+        # One at a time, so in the order they came: in the reentrant group a burst of progress
+        # ran on several threads at once and an older message could be kept over a newer one.
+        in_order = MutuallyExclusiveCallbackGroup()
         self.create_subscription(MissionProgress, 'mission/progress',
                                  lambda msg: setattr(self, '_progress', msg), LATCHED,
-                                 callback_group=self._group)
+                                 callback_group=in_order)
         self.create_subscription(
             NavSatFix, 'vehicle/fix',
             lambda msg: setattr(self, '_vehicle_fix', (msg, time.monotonic())),
-            qos_profile_sensor_data, callback_group=self._group)
+            qos_profile_sensor_data, callback_group=in_order)
         self.create_service(ReplanMission, 'mission/replan', self._on_replan,
                             callback_group=self._group)
         self._vehicle_home = self._fix = None  # the latest of each, for home_source
