@@ -94,6 +94,9 @@ class MissionNode(Node):
         self.declare_parameter('replan_fix_max_age_s', 3.0, ParameterDescriptor(
             description='mission/replan refuses a vehicle/fix older than this (NOT_READY), '
                         'seconds'))
+        self.declare_parameter('replan_wait_s', 5.0, ParameterDescriptor(
+            description='mission/replan waits this long at most to hear the mission/progress '
+                        'and vehicle/fix its caller saw (the request\'s stamps), seconds'))
         declare_grid_parameters(self)  # mission/replan plans on the planners' grid
         declare_orbit_parameter(self)
         warm_up()
@@ -116,16 +119,17 @@ class MissionNode(Node):
         self._progress: MissionProgress | None = None
         self._vehicle_fix: tuple[NavSatFix | None, float] = (None, 0.0)  # with its arrival
         self._replanning = threading.Lock()
+        self._heard = threading.Condition()  # a progress, fix or route came (mission/replan)
         self._route_pub = self.create_publisher(Route, 'route/refined', LATCHED)
         # One at a time, so in the order they came: in the reentrant group a burst of progress
         # ran on several threads at once and an older message could be kept over a newer one.
         in_order = MutuallyExclusiveCallbackGroup()
         self.create_subscription(MissionProgress, 'mission/progress',
-                                 lambda msg: setattr(self, '_progress', msg), LATCHED,
+                                 lambda msg: self._on_heard('_progress', msg), LATCHED,
                                  callback_group=in_order)
         self.create_subscription(
             NavSatFix, 'vehicle/fix',
-            lambda msg: setattr(self, '_vehicle_fix', (msg, time.monotonic())),
+            lambda msg: self._on_heard('_vehicle_fix', (msg, time.monotonic())),
             qos_profile_sensor_data, callback_group=in_order)
         self.create_service(ReplanMission, 'mission/replan', self._on_replan,
                             callback_group=self._group)
@@ -396,6 +400,44 @@ class MissionNode(Node):
             self._routes.move_to_end(route.mission_id)
             while len(self._routes) > _KEEP_ROUTES:
                 self._routes.popitem(last=False)
+        self._on_heard()
+
+    def _on_heard(self, name: str = '', value=None) -> None:
+        with self._heard:
+            if name:
+                setattr(self, name, value)
+            self._heard.notify_all()
+
+    def _await_caller(self, request) -> str:
+        """Wait (replan_wait_s at most) until this node holds a mission/progress and a
+        vehicle/fix at least as new as those its caller saw (the request's stamps), and the
+        route of the mission that progress names: the caller heard them from the bridge, this
+        node hears them on its own time (discovery, load). '' then, else what it lacks."""
+        progress_after = _ns(request.progress_stamp)
+        fix_after = _ns(request.fix_stamp)
+
+        def lacking() -> str:
+            progress, (fix, _) = self._progress, self._vehicle_fix
+            if progress_after and (progress is None or _ns(progress.header.stamp) <
+                                   progress_after):
+                return 'the mission/progress the caller saw (stamp ' \
+                    f'{progress_after / 1e9:.3f}) has not come yet'
+            if fix_after and (fix is None or _ns(fix.header.stamp) < fix_after):
+                return f'the vehicle/fix the caller saw (stamp {fix_after / 1e9:.3f}) has ' \
+                    'not come yet'
+            with self._cond:
+                known = request.mission_id in self._routes
+            if progress_after and progress.mission_id == request.mission_id and not known:
+                return f'the refined route of mission {request.mission_id} has not come yet'
+            return ''
+
+        deadline = time.monotonic() + self.get_parameter('replan_wait_s').value
+        with self._heard:
+            why = lacking()
+            while why and not self._stopping and time.monotonic() < deadline:
+                self._heard.wait(min(deadline - time.monotonic(), 0.1))
+                why = lacking()
+        return why
 
     def _on_replan(self, request, response):
         """mission/replan, one at a time (ReplanMission.srv)."""
@@ -422,6 +464,12 @@ class MissionNode(Node):
         return response
 
     def _replan(self, request, response) -> None:
+        lacking = self._await_caller(request)
+        if lacking:
+            response.error = error(ErrorCode.NOT_READY, f'{lacking} within '
+                                   f'{self.get_parameter("replan_wait_s").value:g} s '
+                                   '(replan_wait_s)')
+            return
         with self._cond:
             route = self._routes.get(request.mission_id)
         if route is None:
@@ -532,6 +580,10 @@ class MissionNode(Node):
         else:
             self.get_logger().info(f'mission {result.mission_id}: done')
         return result
+
+
+def _ns(stamp) -> int:
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
 
 
 def _failed(key: str, answer) -> bool:
