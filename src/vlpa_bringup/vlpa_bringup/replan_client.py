@@ -4,8 +4,9 @@
     vlpa replan [--mission ID] [--circle LAT,LON,RADIUS_M ...] [--polygon "LAT,LON LAT,LON ..."
                 ...] [--drop INDEX ...] [--namespace NS] [--timeout S]
 
-Without --mission, the mission the bridge reports progress of. Prints the new mission and the
-row the vehicle continues from; exits 1 with the error code when the re-plan fails, 2 on
+Without --mission, the mission the bridge reports progress of, re-planned from that progress
+or a newer one (the mission node waits to hear it). Prints the new mission and the row the
+vehicle continues from; exits 1 with the error code when the re-plan fails, 2 on
 arguments it cannot read.
 """
 import sys
@@ -52,7 +53,7 @@ def main(args, stop: threading.Event) -> int:
         print(f'vlpa replan: {exc}', file=sys.stderr)
         return 2
     with RosSession(args.namespace) as session:
-        mission_id = args.mission
+        mission_id, seen = args.mission, None
         if not mission_id:
             progress = []
             session.node.create_subscription(MissionProgress, 'mission/progress',
@@ -64,14 +65,17 @@ def main(args, stop: threading.Event) -> int:
                 print(f'vlpa replan: no mission flies (no mission/progress in {args.namespace} '
                       f'within {PROGRESS_WAIT_S:g} s): give --mission', file=sys.stderr)
                 return 1
-            mission_id = progress[-1].mission_id
+            mission_id, seen = progress[-1].mission_id, progress[-1].header.stamp
         client = session.node.create_client(ReplanMission, 'mission/replan')
         if not client.wait_for_service(timeout_sec=10.0):
             print(f'vlpa replan: no mission/replan in {args.namespace} (is `vlpa up` running?)',
                   file=sys.stderr)
             return 1
-        future = client.call_async(ReplanMission.Request(
-            mission_id=mission_id, obstacles=obstacles, drop_targets=args.drop))
+        request = ReplanMission.Request(mission_id=mission_id, obstacles=obstacles,
+                                        drop_targets=args.drop)
+        if seen is not None:  # the mission node re-plans from this progress or a newer one
+            request.progress_stamp = seen
+        future = client.call_async(request)
         deadline = time.monotonic() + args.timeout
         while not future.done() and time.monotonic() < deadline and not stop.is_set():
             session.executor.spin_once(timeout_sec=0.1)
