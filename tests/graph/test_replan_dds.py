@@ -4,7 +4,11 @@ target and moves on, an obstacle comes in on `mission/replan`: the vehicle then 
 mission (its lines clear of the obstacle, the done target not in it, every other one once) with
 the item after its take-off current, or, with replan_confirm, nothing changes on the vehicle
 until the operator uploads the written mission (the bridge auto-uploads routes, but never a
-re-planned one)."""
+re-planned one).
+
+One graph and vehicle for the module; each test flies a mission of its own from the start, so
+they pass in any order. Every re-plan carries the stamps of the progress and fix this test saw
+last: the mission node hears them on its own time and waits for them (ReplanMission.srv)."""
 import math
 import os
 import signal
@@ -15,6 +19,7 @@ import uuid
 
 import pytest
 import rclpy
+from builtin_interfaces.msg import Time
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
 from rclpy.qos import qos_profile_sensor_data
@@ -161,6 +166,41 @@ class Flight:
         self.set_parameter('replan_fix_max_age_s', ParameterValue(
             type=ParameterType.PARAMETER_DOUBLE, double_value=seconds))
 
+    def set_wait(self, seconds: float) -> None:
+        self.set_parameter('replan_wait_s', ParameterValue(
+            type=ParameterType.PARAMETER_DOUBLE, double_value=seconds))
+
+    def request(self, mission_id: str, **fields) -> ReplanMission.Request:
+        """A re-plan of `mission_id` from the latest progress and fix heard here."""
+        return ReplanMission.Request(mission_id=mission_id,
+                                     progress_stamp=self.progress[-1].header.stamp,
+                                     fix_stamp=self.fixes[-1].header.stamp, **fields)
+
+    def fly(self, mission_id: str) -> None:
+        """`mission_id` on the vehicle from its start, the take-off and target 0 done, the
+        vehicle a quarter of the way on to target 1; re-plans uploaded, fixes of 3 s used."""
+        self.set_confirm(False)
+        self.set_fix_max_age(3.0)
+        self.set_wait(5.0)
+        route = make_route(mission_id)
+        self.route_pub.publish(route)
+        self.status(mission_id, MissionStatus.STATE_FILES_WRITTEN)
+        # row 1 current: the vehicle starts it over whatever it flew before
+        answer = self.call(self.upload, UploadMission.Request(route=route, current_item=1))
+        assert answer.error.code == ErrorCode.SUCCESS and 'current' in answer.error.message, \
+            answer.error.message
+        self.wait_for(lambda: any(p.mission_id == mission_id for p in self.progress),
+                      f'progress of {mission_id}')
+        for _ in range(2):   # the take-off, then target 0
+            self.vehicle.command('complete')
+            self.vehicle.wait_for('completed')
+        self.wait_for(lambda: any(p.mission_id == mission_id and list(p.targets_done) == [0]
+                                  for p in self.progress), 'progress with target 0 done')
+        lat, lon = latlon(VEHICLE_PX)
+        self.vehicle.command(f'goto {lat} {lon}')
+        self.wait_for(lambda: self.fixes and math.isclose(self.fixes[-1].latitude, lat,
+                                                          abs_tol=1e-7), 'the moved vehicle')
+
     def close(self) -> None:
         self.node.destroy_node()
         for process in self.processes.values():
@@ -173,14 +213,6 @@ class Flight:
                 process.kill()
                 process.wait()
         self.vehicle.stop()
-
-
-# Off unless VLPA_REPLAN_DDS=1: under a full suite's load the scenario races the mission node's
-# own subscriptions (mission/progress, vehicle/fix) and failed in 2 of 5 full runs; the re-plan
-# itself is tested in tests/planning/test_replan.py and tests/graph/test_replanning.py.
-pytestmark = pytest.mark.skipif(os.environ.get('VLPA_REPLAN_DDS') != '1',
-                                reason='flaky under load (races the mission node); '
-                                'VLPA_REPLAN_DDS=1 runs it')
 
 
 @pytest.fixture(scope='module')
@@ -220,52 +252,56 @@ def missions_taken(vehicle) -> int:
     return len([e for e in vehicle.events if e['event'] == 'mission'])
 
 
+def mission_name(stem: str) -> str:
+    return f'{stem}_{uuid.uuid4().hex[:6]}'
+
+
 def test_in_flight_an_obstacle_re_plans_the_targets_left_onto_the_vehicle(flight):
-    flight.route_pub.publish(make_route('survey'))
-    flight.status('survey', MissionStatus.STATE_FILES_WRITTEN)
-    answer = flight.call(flight.upload, UploadMission.Request(route=make_route('survey')))
-    assert answer.error.code == ErrorCode.SUCCESS, answer.error.message
-    for _ in range(2):   # the take-off, then target 0
-        flight.vehicle.command('complete')
-        flight.vehicle.wait_for('completed')
-    flight.wait_for(lambda: any(p.mission_id == 'survey' and list(p.targets_done) == [0]
-                                for p in flight.progress), 'progress with target 0 done')
+    survey = mission_name('survey')
+    flight.fly(survey)
     lat, lon = latlon(VEHICLE_PX)
-    flight.vehicle.command(f'goto {lat} {lon}')
-    flight.wait_for(lambda: flight.fixes and math.isclose(flight.fixes[-1].latitude, lat,
-                                                          abs_tol=1e-7), 'the moved vehicle')
     before = missions_taken(flight.vehicle)
 
     # bad input first: explicit codes, nothing sent to the vehicle
     for request, code, words in (
-            (ReplanMission.Request(mission_id='nope', obstacles=[wall()]),
-             ErrorCode.INVALID_INPUT, 'unknown mission'),
-            (ReplanMission.Request(mission_id='survey', obstacles=[wall(math.nan)]),
-             ErrorCode.INVALID_INPUT, 'vertex 4'),
-            (ReplanMission.Request(mission_id='survey', obstacles=[GeoObstacle(
+            (flight.request('nope', obstacles=[wall()]), ErrorCode.INVALID_INPUT,
+             'unknown mission'),
+            (flight.request(survey, obstacles=[wall(math.nan)]), ErrorCode.INVALID_INPUT,
+             'vertex 4'),
+            (flight.request(survey, obstacles=[GeoObstacle(
                 latitudes=[lat], longitudes=[lon], radius_m=30.0)]),
              ErrorCode.START_OCCUPIED, 'inside new obstacle 0'),
-            (ReplanMission.Request(mission_id='survey', drop_targets=[9]),
-             ErrorCode.INVALID_INPUT, '[9]')):
+            (flight.request(survey, drop_targets=[9]), ErrorCode.INVALID_INPUT, '[9]')):
         response = flight.call(flight.replan, request)
         assert response.error.code == code and words in response.error.message, \
             response.error.message
         assert not response.uploaded
-    flight.set_fix_max_age(0.001)
-    stale = flight.call(flight.replan, ReplanMission.Request(mission_id='survey'))
-    assert stale.error.code == ErrorCode.NOT_READY and 's old' in stale.error.message
+    flight.set_fix_max_age(1e-6)   # the fix is older than that however soon it is used
+    stale = flight.call(flight.replan, flight.request(survey))
+    assert stale.error.code == ErrorCode.NOT_READY and 's old' in stale.error.message, \
+        stale.error.message
     flight.set_fix_max_age(3.0)
+    # what the caller saw is awaited; a progress or fix from the future never comes
+    flight.set_wait(0.5)
+    future = Time(sec=flight.fixes[-1].header.stamp.sec + 3600)
+    for stamp, topic in (('progress_stamp', 'mission/progress'), ('fix_stamp', 'vehicle/fix')):
+        request = flight.request(survey)
+        setattr(request, stamp, future)
+        unseen = flight.call(flight.replan, request)
+        assert unseen.error.code == ErrorCode.NOT_READY and \
+            f'the {topic} the caller saw' in unseen.error.message and \
+            'within 0.5 s (replan_wait_s)' in unseen.error.message, unseen.error.message
+    flight.set_wait(5.0)
     assert missions_taken(flight.vehicle) == before
 
-    response = flight.call(flight.replan, ReplanMission.Request(mission_id='survey',
-                                                                obstacles=[wall()]))
+    response = flight.call(flight.replan, flight.request(survey, obstacles=[wall()]))
     assert response.error.code == ErrorCode.SUCCESS, response.error.message + flight.log()
     assert response.uploaded and response.continue_item == 2
     assert list(response.targets_done) == [0]
     assert sorted(response.route.order) == [1, 2, 3]
-    assert response.route.replanned_from == 'survey'
+    assert response.route.replanned_from == survey
     new_id = response.new_mission_id
-    assert new_id and new_id != 'survey'
+    assert new_id and new_id != survey
     flight.status(new_id, MissionStatus.STATE_UPLOADED)
 
     taken = new_mission_event(flight.vehicle, before)
@@ -288,32 +324,35 @@ def test_in_flight_an_obstacle_re_plans_the_targets_left_onto_the_vehicle(flight
     flight.vehicle.wait_for('current', where=lambda e: e['seq'] == 1)
     flight.wait_for(lambda: any(p.mission_id == new_id and p.current_seq == 2
                                 for p in flight.progress), 'progress of the new mission')
+    # the vehicle flies the new mission now: the old one is not re-planned again
+    again = flight.call(flight.replan, flight.request(survey))
+    assert again.error.code == ErrorCode.NOT_READY and \
+        f'reports progress of {new_id}' in again.error.message, again.error.message
 
 
 def test_with_replan_confirm_the_new_mission_waits_for_the_operator(flight):
-    # the mission on the vehicle is the first test's re-plan: target 0 stays done
-    current = next(s.mission_id for s in reversed(flight.statuses)
-                   if s.state == MissionStatus.STATE_UPLOADED)
-    assert current != 'survey'
-    replaced = flight.call(flight.replan, ReplanMission.Request(mission_id='survey'))
-    assert replaced.error.code == ErrorCode.NOT_READY and \
-        f'reports progress of {current}' in replaced.error.message
+    survey = mission_name('confirm')
+    flight.fly(survey)
     flight.set_confirm(True)
     before = missions_taken(flight.vehicle)
-    response = flight.call(flight.replan, ReplanMission.Request(mission_id=current,
-                                                                drop_targets=[2]))
+    response = flight.call(flight.replan, flight.request(survey, drop_targets=[2]))
     assert response.error.code == ErrorCode.SUCCESS, response.error.message
     assert not response.uploaded and response.continue_item == 2
+    assert list(response.targets_done) == [0]
     assert sorted(response.route.order) == [1, 3]
     written = flight.status(response.new_mission_id, MissionStatus.STATE_FILES_WRITTEN)
     assert os.path.exists(written.plan_file)
-    time.sleep(1.0)
-    assert missions_taken(flight.vehicle) == before, 'nothing goes to the vehicle unasked'
+    flight.wait_for(lambda: f'mission {response.new_mission_id}: not auto-uploaded' in
+                    flight.logs['bridge'].read_text(), 'the bridge keeping the re-plan')
+    # written, not flown: the vehicle still flies (and reports progress of) the first
+    not_flown = flight.call(flight.replan, flight.request(response.new_mission_id))
+    assert not_flown.error.code == ErrorCode.NOT_READY and \
+        f'reports progress of {survey}' in not_flown.error.message, not_flown.error.message
 
     past = flight.call(flight.upload, UploadMission.Request(route=response.route,
                                                             current_item=99))
     assert past.error.code == ErrorCode.INVALID_INPUT and 'rows 1..' in past.error.message
-    assert missions_taken(flight.vehicle) == before
+    assert missions_taken(flight.vehicle) == before, 'nothing goes to the vehicle unasked'
     answer = flight.call(flight.upload, UploadMission.Request(
         route=response.route, current_item=response.continue_item))
     assert answer.error.code == ErrorCode.SUCCESS, answer.error.message
@@ -331,15 +370,21 @@ def vlpa(flight, *args):
 
 
 def test_the_replan_command_takes_the_flying_mission_and_says_what_it_did(flight):
+    survey = mission_name('command')
+    flight.fly(survey)
+    flight.set_confirm(True)
     lat, lon = latlon((350.0, 470.0))
-    run = vlpa(flight, '--circle', f'{lat},{lon},20')   # replan_confirm is still set
+    run = vlpa(flight, '--circle', f'{lat},{lon},20')
     assert run.returncode == 0, run.stdout + run.stderr + flight.log()
-    assert 're-planned as' in run.stdout and 'written, not uploaded' in run.stdout
+    assert f'mission {survey} re-planned as' in run.stdout and \
+        'written, not uploaded' in run.stdout, run.stdout
     flight.set_confirm(False)
     before = missions_taken(flight.vehicle)
-    run = vlpa(flight, '--drop', '1')
+    run = vlpa(flight, '--drop', '1')   # the vehicle still flies `survey`
     assert run.returncode == 0, run.stdout + run.stderr + flight.log()
-    assert 'targets [3] from the vehicle' in run.stdout and 'goes on at row 2' in run.stdout
+    assert f'mission {survey} re-planned as' in run.stdout and \
+        'targets [0] done, targets [2, 3] from the vehicle' in run.stdout and \
+        'goes on at row 2' in run.stdout, run.stdout
     new_mission_event(flight.vehicle, before)
     bad = vlpa(flight, '--polygon', f'{lat},{lon} {lat},{lon}')
     assert bad.returncode == 1 and 'INVALID_INPUT' in bad.stderr and '2 vertices' in bad.stderr
