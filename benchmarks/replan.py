@@ -181,8 +181,9 @@ def run(args, folder: Path, vehicle: Vehicle, node, log: Path) -> None:
             watch.wait(lambda: watch.progress is not None and
                        watch.progress.mission_id == flying, f'progress of {flying}')
             started = time.monotonic()
-            future = client.call_async(ReplanMission.Request(mission_id=flying,
-                                                             obstacles=[obstacle]))
+            future = client.call_async(ReplanMission.Request(
+                mission_id=flying, obstacles=[obstacle],
+                progress_stamp=watch.progress.header.stamp))
             while not future.done():
                 time.sleep(0.001)
             times.append(time.monotonic() - started)

@@ -80,3 +80,4 @@
     upload_timeout_s: 60.0
     replan_confirm: false   # true: mission/replan writes the new mission, the operator uploads
     replan_fix_max_age_s: 3.0
+    replan_wait_s: 5.0   # longest wait to hear the progress and fix a re-plan's caller saw
