@@ -97,9 +97,20 @@ def test_what_cannot_be_re_planned_says_why(change, code, words):
     assert not new.order
 
 
-def test_a_mission_of_several_sorties_is_not_re_planned_yet():
-    new = run(route(sorties=(0, 2)))
-    assert new.error.code == ErrorCode.INVALID_INPUT and '2 sorties' in new.error.message
+def test_of_several_sorties_the_one_flown_is_re_planned_and_the_others_stay():
+    old = route(sorties=(0, 2))
+    old.options.max_flight_m = 2500.0
+    second = replan(old, [2], [], [], GEOREF.pixel_to_latlon(*TARGETS_PX[2]), 'm2', Time(),
+                    **GRID, next_target=3, flown_m=1900.0)
+    assert second.error.code == ErrorCode.SUCCESS, second.error.message
+    assert list(second.order) == [3] and list(second.sortie_starts) == [0] and second.closed
+    assert 'sortie 2 of 2 re-planned, the others unchanged' in second.warnings[-2]
+    assert 'past the flight limit of 2500 m' in second.warnings[-1]
+    first = run(old, done=[0])   # next_target unknown: the sortie of the last target done
+    assert first.error.code == ErrorCode.SUCCESS, first.error.message
+    assert list(first.order) == [1] and 'sortie 1 of 2' in first.warnings[-1]
+    unknown = run(old)
+    assert unknown.error.code == ErrorCode.NOT_READY and '2 sorties' in unknown.error.message
 
 
 def test_a_vehicle_without_a_fix_has_no_position():

@@ -521,7 +521,8 @@ class MissionNode(Node):
         new = replan(route, progress.targets_done, request.drop_targets, request.obstacles,
                      position, uuid.uuid4().hex[:12], self.get_clock().now().to_msg(),
                      get('cell_size_px').value, get('safety_margin_m').value,
-                     get('obstacle_radius_px').value, get('min_orbit_radius_m').value)
+                     get('obstacle_radius_px').value, get('min_orbit_radius_m').value,
+                     progress.next_target, progress.distance_flown_m)
         response.route = new
         if new.error.code != ErrorCode.SUCCESS:
             response.error = new.error

@@ -11,7 +11,7 @@ from sensor_msgs.msg import NavSatFix, NavSatStatus
 from vlpa_interfaces.msg import ErrorCode, Route
 from vlpa_planning.conversions import (MIN_ORBIT_RADIUS_M, error, fill_route_geometry,
                                        georef_from_msg, obstacle_grid, pointed_object,
-                                       route_from)
+                                       route_from, sortie_ranges)
 from vlpa_planning.errors import PlanningCode, PlanningError
 from vlpa_planning.geo_obstacles import contains, outline_latlon
 from vlpa_planning.orbits import fit_route_orbits
@@ -36,14 +36,17 @@ def vehicle_position(fix: NavSatFix | None) -> tuple[float, float]:
 
 def replan(route: Route, done, drop, obstacles, position: tuple[float, float], new_id: str,
            stamp, cell_px: float, margin_m: float, obstacle_radius_px: float,
-           min_orbit_radius_m: float = MIN_ORBIT_RADIUS_M) -> Route:
+           min_orbit_radius_m: float = MIN_ORBIT_RADIUS_M, next_target: int = -1,
+           flown_m: float = 0.0) -> Route:
     """The re-planned Route (its error says whether it worked) of `route`, flown by the vehicle
     now at `position` (lat, lon) with the targets `done` (indices into route.targets) done,
     `drop` no longer wanted and `obstacles` (GeoObstacle messages) new; orbits crossing an
     obstacle are flown smaller, down to `min_orbit_radius_m`, or their targets flown over. Its
     targets keep their indices; `replanned_from` names `route`; its files go to a replan_<id>
-    folder inside the route's. A mission of several sorties is INVALID_INPUT (not re-planned
-    yet)."""
+    folder inside the route's. Of a mission of several sorties only the sortie flown is
+    re-planned (the one holding `next_target`, the target flown to, else the last one done),
+    into one flight; the others stay as planned, and a warning says when the flight, with the
+    `flown_m` already behind it, goes past the flight limit."""
     started = time.perf_counter()
     new = route_from(route, error(), stamp)
     new.mission_id, new.replanned_from, new.closed = new_id, route.mission_id, route.closed
@@ -52,19 +55,34 @@ def replan(route: Route, done, drop, obstacles, position: tuple[float, float], n
         new.output_dir = os.path.join(route.output_dir, f'replan_{new_id}')
     try:
         _replan(route, new, done, drop, obstacles, position, cell_px, margin_m,
-                obstacle_radius_px, min_orbit_radius_m)
+                obstacle_radius_px, min_orbit_radius_m, next_target, flown_m)
     except PlanningError as exc:
         new.error = error(exc.code, exc.message)
     new.planning_time_s = time.perf_counter() - started
     return new
 
 
+def flying_sortie(route: Route, done, next_target: int) -> int:
+    """The sortie (index into sortie_ranges) holding `next_target`, else the last target of
+    `done`; NOT_READY when neither is one of the route's."""
+    order = [int(t) for t in route.order]
+    for target in ([next_target] if next_target >= 0 else []) + list(done)[::-1]:
+        if target in order:
+            at = order.index(target)
+            return next(k for k, (first, end) in enumerate(sortie_ranges(route))
+                        if first <= at < end)
+    raise PlanningError(PlanningCode.NOT_READY, f'mission {route.mission_id} flies '
+                        f'{len(route.sortie_starts)} sorties and its progress names none of its '
+                        'targets yet: which one the vehicle flies is not known')
+
+
 def _replan(route, new, done, drop, obstacles, position, cell_px, margin_m,
-            obstacle_radius_px, min_orbit_radius_m) -> None:
+            obstacle_radius_px, min_orbit_radius_m, next_target, flown_m) -> None:
+    others = set()  # the targets of the sorties not flown now
     if len(route.sortie_starts) > 1:
-        raise PlanningError(PlanningCode.INVALID_INPUT, f'mission {route.mission_id} flies '
-                            f'{len(route.sortie_starts)} sorties: re-planning one of several '
-                            'sorties is not supported yet')
+        flying = flying_sortie(route, done, next_target)
+        first, end = sortie_ranges(route)[flying]
+        others = set(route.order[:first]) | set(route.order[end:])
     georef = georef_from_msg(route.georef)
     vehicle_px = georef.latlon_to_pixel(*position)
     for k, obstacle in enumerate(obstacles):
@@ -83,7 +101,7 @@ def _replan(route, new, done, drop, obstacles, position, cell_px, margin_m,
     grid = obstacle_grid(new, cell_px, margin_m, obstacle_radius_px)
     home_px = georef.latlon_to_pixel(route.home.latitude, route.home.longitude)
     # targets an earlier re-plan left out (done, dropped) stay out
-    skip = set(range(len(route.targets))) - set(route.order) | set(done) | set(drop)
+    skip = set(range(len(route.targets))) - set(route.order) | set(done) | set(drop) | others
     result = replan_route(vehicle_px, home_px, [(t.x, t.y) for t in route.targets], grid,
                           route.closed, sorted(skip))
     new.warnings.extend(result.warnings)
@@ -102,4 +120,11 @@ def _replan(route, new, done, drop, obstacles, position, cell_px, margin_m,
     new.warnings.append(f're-planned from mission {route.mission_id} at the vehicle '
                         f'({position[0]:.6f}, {position[1]:.6f}): targets {sorted(done)} done'
                         + (f', {dropped} dropped' if dropped else '')
-                        + f', {len(obstacles)} new obstacle(s)')
+                        + f', {len(obstacles)} new obstacle(s)'
+                        + (f'; sortie {flying + 1} of {len(route.sortie_starts)} re-planned, '
+                           'the others unchanged' if others else ''))
+    limit = route.options.max_flight_m
+    if limit > 0 and flown_m + new.sortie_lengths_m[0] > limit:
+        new.warnings.append(f'this flight, {flown_m:.0f} m flown and {new.sortie_lengths_m[0]:.0f}'
+                            f' m to go, is past the flight limit of {limit:.0f} m: check the '
+                            'battery before going on')
