@@ -20,6 +20,8 @@ import math
 from dataclasses import dataclass
 from typing import Sequence
 
+import numpy as np
+
 from .errors import BridgeCode, BridgeError
 from .mission import (MAV_CMD_NAV_LOITER_TURNS, MAV_CMD_NAV_RETURN_TO_LAUNCH, MAV_FRAME_GLOBAL,
                       MAV_FRAME_GLOBAL_INT, MAV_FRAME_GLOBAL_RELATIVE_ALT,
@@ -49,7 +51,8 @@ class Obstacle:
 
 @dataclass(frozen=True)
 class Exclusions:
-    """The exclusion zones, one per obstacle in order, and what to warn about."""
+    """The exclusion zones, one per obstacle in order (less those left off the vehicle's fence,
+    which a warning counts), and what to warn about."""
 
     zones: tuple[Geofence | FenceCircle, ...]
     warnings: tuple[str, ...] = ()
@@ -135,31 +138,63 @@ def _ring_meets_polygon(centre: Point, radius: float, polygon: Sequence[Point]) 
                <= max(math.dist(centre, p), math.dist(centre, q)) for p, q in _edges(polygon))
 
 
-@dataclass(frozen=True)
 class _Flight:
-    """What the vehicle flies, in the plane: legs (a, b, what) and orbit circles."""
+    """What the vehicle flies, in the plane: legs (a, b, what) and orbit circles. Only the legs
+    and rings whose bounding boxes reach a shape's are tested against it, so an area's far
+    obstacles cost a box test each."""
 
-    legs: tuple[tuple[Point, Point, str], ...]
-    rings: tuple[tuple[Point, float, str], ...]
+    def __init__(self, legs: tuple[tuple[Point, Point, str], ...],
+                 rings: tuple[tuple[Point, float, str], ...]):
+        self.legs, self.rings = legs, rings
+        ends = np.array([(a, b) for a, b, _ in legs], np.float64).reshape(-1, 2, 2)
+        self._leg_boxes = np.concatenate([ends.min(axis=1), ends.max(axis=1)], axis=1)
+        centres = np.array([c for c, _, _ in rings], np.float64).reshape(-1, 2)
+        radii = np.array([r for _, r, _ in rings], np.float64)[:, None]
+        self._ring_boxes = np.concatenate([centres - radii, centres + radii], axis=1)
+        self._ends, self._centres, self._radii = ends, centres, radii[:, 0]
+
+    @staticmethod
+    def _near(boxes: np.ndarray, low, high) -> np.ndarray:
+        return np.flatnonzero((boxes[:, 0] <= high[0]) & (boxes[:, 2] >= low[0])
+                              & (boxes[:, 1] <= high[1]) & (boxes[:, 3] >= low[1]))
 
     def meets_polygon(self, polygon: Sequence[Point]) -> str | None:
-        for a, b, what in self.legs:
+        low, high = np.min(polygon, axis=0), np.max(polygon, axis=0)
+        for k in self._near(self._leg_boxes, low, high):
+            a, b, what = self.legs[k]
             if _segment_meets_polygon(a, b, polygon):
                 return what
-        for centre, radius, what in self.rings:
+        for k in self._near(self._ring_boxes, low, high):
+            centre, radius, what = self.rings[k]
             if _ring_meets_polygon(centre, radius, polygon):
                 return what
         return None
 
     def meets_circle(self, centre: Point, radius: float) -> str | None:
-        for a, b, what in self.legs:
+        low, high = np.subtract(centre, radius), np.add(centre, radius)
+        for k in self._near(self._leg_boxes, low, high):
+            a, b, what = self.legs[k]
             if _distance_to_segment(centre, a, b) <= radius:
                 return what
-        for c, r, what in self.rings:
+        for k in self._near(self._ring_boxes, low, high):
+            c, r, what = self.rings[k]
             d = math.dist(c, centre)
             if d <= radius + r and d + radius >= r:
                 return what
         return None
+
+    def distance(self, points: np.ndarray) -> float:
+        """The least distance from any of `points` (N x 2) to a leg or an orbit's circle."""
+        a, b = self._ends[:, 0][None], self._ends[:, 1][None]
+        p = points[:, None, :]
+        span = b - a
+        length2 = (span ** 2).sum(-1)
+        t = np.clip(((p - a) * span).sum(-1) / np.where(length2 > 0, length2, 1.0), 0.0, 1.0)
+        legs = np.sqrt(((p - a - t[..., None] * span) ** 2).sum(-1)).min()
+        if not len(self._radii):
+            return float(legs)
+        rings = np.abs(np.sqrt(((p - self._centres[None]) ** 2).sum(-1)) - self._radii).min()
+        return float(min(legs, rings))
 
 
 def _flight(mission: Mission, plane: _Plane, first_leg: bool) -> _Flight:
@@ -325,17 +360,27 @@ def exclusion_zones(obstacles: Sequence[Obstacle], mission: Mission, max_vertice
                               f'{crossed} enters {_name(k, obstacle)}: a vehicle holding '
                               'its exclusion fence would breach it; re-plan the route, or set '
                               'upload_fence false')
-    cap = max_vertices
+    # more zones than the vehicle keeps even at 3 vertices: the farthest are left off first
+    left_off = set()
+    if max_items is not None:
+        floor = {k: MIN_VERTICES for k in outlines} | {k: 1 for k in circles}
+        excess = inclusion_items + sum(floor.values()) - max_items
+        if excess > 0:
+            left_off = _left_off(outlines, circles, plane, flight, excess, floor)
+    kept_outlines = {k: p for k, p in outlines.items() if k not in left_off}
+    kept_circles = {k: c for k, c in circles.items() if k not in left_off}
+    cap, polygons = max_vertices, kept_outlines
     while True:
+        # the greedy steps to cap - 1 go through those to cap: go on from there
         polygons = {k: simplify_outward(points, cap, flight) if len(points) > cap else points
-                    for k, points in outlines.items()}
-        total = inclusion_items + len(circles) + sum(len(p) for p in polygons.values())
+                    for k, points in polygons.items()}
+        total = inclusion_items + len(kept_circles) + sum(len(p) for p in polygons.values())
         if max_items is None or total <= max_items or cap == MIN_VERTICES:
             break
         cap -= 1
     zones, warnings = [], []
-    left_off = _left_off(polygons, circles, plane, flight, max_items - total) \
-        if max_items is not None and total > max_items else set()
+    if max_items is not None and total > max_items:   # zones that could not shrink to 3
+        left_off |= _left_off(polygons, kept_circles, plane, flight, total - max_items)
     if left_off:
         warnings.append(f'{len(left_off)} of {len(outlines) + len(circles)} obstacles, the '
                         'farthest from the flight path, are left off the on-board fence: the '
@@ -359,21 +404,19 @@ def exclusion_zones(obstacles: Sequence[Obstacle], mission: Mission, max_vertice
 
 
 def _left_off(polygons: dict, circles: dict, plane: _Plane, flight: _Flight,
-              excess: int) -> set[int]:
-    """The zones to leave off a fence `excess` items too long (excess < 0): the farthest
-    from the flight path first (distance of their nearest vertex or circle edge)."""
+              excess: int, sizes: dict | None = None) -> set[int]:
+    """The zones to leave off a fence `excess` items too long: the farthest from the flight
+    path first (distance of their nearest vertex or circle edge). `sizes`: the items each
+    zone takes (default: its vertices, a circle one)."""
     def distance(k: int) -> float:
         if k in circles:
-            points, radius = [plane.xy(circles[k].lat, circles[k].lon)], circles[k].radius_m
-        else:
-            points, radius = polygons[k], 0.0
-        legs = min(_distance_to_segment(p, a, b) for p in points for a, b, _ in flight.legs)
-        rings = [abs(math.dist(p, c) - r) for p in points for c, r, _ in flight.rings]
-        return min([legs] + rings) - radius
-    size = {k: 1 for k in circles} | {k: len(p) for k, p in polygons.items()}
+            centre = plane.xy(circles[k].lat, circles[k].lon)
+            return flight.distance(np.array([centre])) - circles[k].radius_m
+        return flight.distance(np.asarray(polygons[k], np.float64))
+    size = sizes or {k: 1 for k in circles} | {k: len(p) for k, p in polygons.items()}
     dropped, freed = set(), 0
     for k in sorted(size, key=distance, reverse=True):
-        if freed >= -excess:
+        if freed >= excess:
             break
         dropped.add(k)
         freed += size[k]
