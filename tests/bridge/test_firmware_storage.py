@@ -15,6 +15,8 @@ from vlpa_bridge.fence import rally_at_home
 from vlpa_bridge.link import LinkConfig, MavlinkLink
 from vlpa_bridge.mission import (MAV_CMD_NAV_LOITER_TURNS, MAV_CMD_NAV_WAYPOINT, FenceCircle,
                                  Geofence)
+from vlpa_bridge.qgc_files import write_plan
+from vlpa_bridge.upload_cli import upload_main
 
 from bridge_helpers import HOME, free_udp_port
 from signing_vehicle import VEHICLE_HOME, SigningVehicle
@@ -190,3 +192,18 @@ def test_a_vehicle_without_rally_points_still_takes_the_mission():
     assert vehicle.uploads == [MAV_MISSION_TYPE_FENCE, MAV_MISSION_TYPE_RALLY,
                                MAV_MISSION_TYPE_MISSION]
     assert vehicle.rally == () and len(vehicle.mission) == len(mission.items)
+
+
+@pytest.mark.parametrize('vehicle', ['ardupilot'], indirect=True)
+def test_vlpa_upload_sends_a_plans_fence_and_rally_unless_told_not_to(vehicle, tmp_path):
+    mission = fenced(build_mission(HOME, VISIT, [1, 2], MissionOptions(altitude_m=60.0)))
+    path = tmp_path / 'mission.plan'
+    write_plan(path, mission)
+    assert upload_main([str(path), '--connection', vehicle.url, '--timeout', '5']) == 0
+    assert vehicle.uploads == [MAV_MISSION_TYPE_FENCE, MAV_MISSION_TYPE_RALLY,
+                               MAV_MISSION_TYPE_MISSION]
+    assert len(vehicle.fence) == 8 and len(vehicle.rally) == 1
+    vehicle.uploads.clear()
+    assert upload_main([str(path), '--connection', vehicle.url, '--timeout', '5',
+                        '--no-fence', '--no-rally']) == 0
+    assert vehicle.uploads == [MAV_MISSION_TYPE_MISSION]

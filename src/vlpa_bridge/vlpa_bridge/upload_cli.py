@@ -2,7 +2,9 @@
 
 The file's heights are checked before connecting: AMSL items against the file's home altitude
 (.plan plannedHomePosition, .waypoints row 0; refused when it has none), every flight item within
---min-altitude..--max-altitude above home, landings not below home.
+--min-altitude..--max-altitude above home, landings not below home. A .plan's geofence and rally
+points go before the mission, each read back (--no-fence, --no-rally: the mission alone), as
+QGroundControl uploads a plan.
 Exit status 0 when the vehicle ACKed the mission and its readback equals the file; 1 on any
 failure, with `upload failed: <BridgeCode name>: <message>` on stderr; 2 for usage errors.
 """
@@ -11,11 +13,13 @@ from __future__ import annotations
 
 import argparse
 import sys
+from dataclasses import replace
+from pathlib import Path
 
 from .builder import validate_mission
 from .errors import BridgeCode, BridgeError
 from .link import CONVENTIONS, LinkConfig, MavlinkLink
-from .qgc_files import read_mission_file
+from .qgc_files import read_mission_file, read_plan_geofence, read_plan_rally
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -39,6 +43,10 @@ def _parser() -> argparse.ArgumentParser:
                         help='refuse items higher than this above home, metres (default 120)')
     parser.add_argument('--max-items', type=int, default=700)
     parser.add_argument('--signing-key-file', help='MAVLink 2 signing key (32 bytes or hex)')
+    parser.add_argument('--no-fence', action='store_true',
+                        help="leave a .plan's geofence off the vehicle")
+    parser.add_argument('--no-rally', action='store_true',
+                        help="leave a .plan's rally points off the vehicle")
     return parser
 
 
@@ -54,6 +62,10 @@ def upload_main(argv: list[str] | None = None) -> int:
         return _fail(BridgeCode.INVALID_INPUT, '--timeout must be positive')
     try:
         mission = read_mission_file(args.file)
+        if Path(args.file).suffix.lower() == '.plan':
+            mission = replace(mission,
+                              fence=() if args.no_fence else read_plan_geofence(args.file),
+                              rally=() if args.no_rally else read_plan_rally(args.file))
         validate_mission(mission, min_altitude_m=args.min_altitude,
                          max_altitude_m=args.max_altitude, max_items=args.max_items)
         link = MavlinkLink(LinkConfig(args.connection, convention=args.convention,
