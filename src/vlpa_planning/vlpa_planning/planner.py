@@ -319,7 +319,7 @@ def order_sorties(home_px, targets_px, grid: ObstacleGrid, limit: float, visit_l
     best = None  # the shortest plan whose flights, their legs searched, are within the limit
     for _ in range(SPLIT_ROUNDS):
         # PyVRP's plan packs flights tight on lower bounds: the cut tour is tried beside it
-        for routing in (True, False):
+        for routing in (True, False) if len(pts) <= sorties.VRP_MAX_TARGETS else (False,):
             plan = sorties.plan_sorties(dist, limit, visit, time_budget_s, method, routing)
             if plan.code != PlanningCode.SUCCESS:
                 return OrderResult(plan.code, plan.message, targets_px=pts,

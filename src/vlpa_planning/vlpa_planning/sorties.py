@@ -12,8 +12,8 @@ flight. Else two plans are made and the shorter kept:
   the tour order in the graph whose edge i -> j is the sortie home, t(i+1) .. t(j), home, kept
   only when within the limit: the best cut of this order), which PyVRP beats by 3-25 % (`vlpa
   bench sorties`).
-Each sortie is then ordered again on its own (the shorter of that and its order is kept, so
-the limit still holds).
+Past VRP_MAX_TARGETS targets only the cut tour is made. Each sortie is then ordered again on
+its own (the shorter of that and its order is kept, so the limit still holds).
 """
 
 import math
@@ -32,6 +32,9 @@ UNREACHABLE_M = 1e9
 # PyVRP's iterations: about this many targets x iterations per second of budget here (2 cores)
 ITERATIONS_PER_S = 250_000
 MIN_ITERATIONS, MAX_ITERATIONS = 20, 5000
+# Past this many targets PyVRP's first iteration alone takes seconds (5 s at 5000 here) and its
+# plan at the budget is no better than the cut tour: the cut tour alone
+VRP_MAX_TARGETS = 2000
 CAP_SLACK_S = 1.0
 SEED = 1
 
@@ -92,10 +95,10 @@ def plan_sorties(dist, limit: float, visit_lengths=None, time_budget_s: float = 
     """Closed sorties from home (index 0 of the (N+1)x(N+1) symmetric matrix `dist`) covering
     every target once, each at most `limit` long. visit_lengths: per target (default 0).
     The closed tour through every target when it fits the limit (one flight); else the
-    shorter of PyVRP's plan (routing False: not made) and the split of that tour, each sortie
-    re-ordered (module docstring). A target whose own round trip (there, its visit, back)
-    exceeds the limit fails the call with NO_VALID_PATH naming it and that length; bad
-    arguments raise PlanningError."""
+    shorter of PyVRP's plan (not made with routing False or past VRP_MAX_TARGETS targets)
+    and the split of that tour, each sortie re-ordered (module docstring). A target whose own
+    round trip (there, its visit, back) exceeds the limit fails the call with NO_VALID_PATH
+    naming it and that length; bad arguments raise PlanningError."""
     dist = np.asarray(dist, np.float64)
     n = dist.shape[0] - 1 if dist.ndim == 2 else -1
     if n < 0 or dist.shape != (n + 1, n + 1):
@@ -123,7 +126,8 @@ def plan_sorties(dist, limit: float, visit_lengths=None, time_budget_s: float = 
     if tour.cost + visit.sum() <= limit:
         candidates = [[list(tour.order)]]
     else:
-        routed = _vrp(dist, visit, limit, time_budget_s) if routing else _Routed([], False)
+        routed = _vrp(dist, visit, limit, time_budget_s) if routing and n <= VRP_MAX_TARGETS \
+            else _Routed([], False)
         capped |= routed.capped
         candidates = [split_tour(dist, visit, tour.order, limit)] + \
             ([routed.sorties] if routed.sorties else [])
