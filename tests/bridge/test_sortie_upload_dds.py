@@ -63,13 +63,16 @@ def test_each_sortie_is_a_complete_file_pair(px4):
 
 
 def test_upload_of_sortie_2_puts_exactly_its_files_on_the_vehicle(px4):
-    response = px4.call('upload', UploadMission.Request(route=two_sorties('two'), sortie=2))
+    px4.route_pub.publish(two_sorties('up2'))   # its files first: this test's own mission
+    written = px4.status('up2', MissionStatus.STATE_FILES_WRITTEN)
+    assert written.error.code == ErrorCode.SUCCESS, written.error.message
+    response = px4.call('upload', UploadMission.Request(route=two_sorties('up2'), sortie=2))
     assert response.error.code == ErrorCode.SUCCESS, response.error.message
-    status = px4.status('two', MissionStatus.STATE_UPLOADED)
+    status = px4.status('up2', MissionStatus.STATE_UPLOADED)
     assert status.sortie == 2 and status.plan_file.endswith('mission_2.plan')
     assert response.item_count == status.sortie_item_counts[1] != status.sortie_item_counts[0]
     received = px4.vehicle.wait_for('mission')
     assert received['result'] == 'SUCCESS'
     assert_vehicle_holds_the_files(received['items'], status, offset=0)
-    bad = px4.call('upload', UploadMission.Request(route=two_sorties('two'), sortie=3))
+    bad = px4.call('upload', UploadMission.Request(route=two_sorties('up2'), sortie=3))
     assert bad.error.code == ErrorCode.INVALID_INPUT and 'sorties 1..2' in bad.error.message
