@@ -10,16 +10,19 @@ Solvers: `exact` (Held-Karp dynamic programming, N <= EXACT_MAX_TARGETS); `ils` 
 neighbour start, then Lin-Kernighan chains of 2-opt flips (up to LK_DEPTH deep, LK_BREADTH first
 steps tried) and Or-opt, with don't-look bits, over candidate lists of the CANDIDATES
 alpha-nearest nodes (alpha from the minimum spanning tree, which keeps the links between
-clusters); then iterated local search with seeded segment-swap (double-bridge) kicks,
-re-optimised around their touched nodes only and undone over the positions they changed when
-they made the route longer. Kicks cut the route at three places within LOCAL_KICK_WINDOW route
-positions or (LONG_KICK_SHARE of them) at three long edges anywhere, which reorders whole
-clusters without breaking them. Counted (at most a number of kicks, and stopping after a run of
-kicks that found nothing shorter) so the result is reproducible: KICKS_PER_SECOND kicks per
-second of budget, and a larger budget runs the same kicks and more, so it never gives a longer
-route; the wall clock caps the search at CAP_FACTOR times the budget and the result says so when
-it does); `fast_tsp` (the fast-tsp package, pinned fast-tsp==0.2.2, an Or-opt/LK solver;
-time-bounded and seeded randomly, so it is not reproducible).
+clusters); then iterated local search with seeded double-bridge kicks, re-optimised around
+their eight touched nodes only and undone over the positions they changed when they made the
+route longer. A kick puts three adjacent segments in reverse order, each kept as it runs
+(a B C D y -> a D C B y: four edges changed, which the Lin-Kernighan chains seldom undo, unlike
+the swap of two segments, a sequential 3-opt move they mostly reverted); the segments have
+1..KICK_SEGMENT nodes, or (LONG_KICK_SHARE of the kicks) the cuts are at four long edges
+anywhere, which reorders whole clusters without breaking them. Counted (at most a number
+of kicks, and stopping after a run of kicks that found nothing shorter) so the result is
+reproducible: KICKS_PER_SECOND kicks per second of budget, and a larger budget runs the same
+kicks and more, so it never gives a longer route; the wall clock caps the search at CAP_FACTOR
+times the budget and the result says so when it does); `fast_tsp` (the fast-tsp package,
+pinned fast-tsp==0.2.2, an Or-opt/LK solver; time-bounded and seeded randomly, so it is not
+reproducible).
 """
 
 import math
@@ -35,12 +38,12 @@ EXACT_MAX_TARGETS = 12
 CANDIDATES = 8
 LK_DEPTH = 30
 LK_BREADTH = 3
-KICKS_PER_SECOND = 2000
+KICKS_PER_SECOND = 4000
 MIN_KICKS = 200
 KICKS_PER_CALL = 16
 CAP_FACTOR = 4.0
 MIN_STALL_KICKS = 50
-LOCAL_KICK_WINDOW = 50
+KICK_SEGMENT = 30
 LONG_KICK_SHARE = 0.1
 LONG_EDGE_RANK = 4
 LONG_EDGE_TRIES = 150
@@ -525,65 +528,70 @@ def _long_edge_cut(d, route, long_from, exclude0, exclude1):
 
 @numba.njit(cache=True)
 def _kicks(d, route, pos, nbr, long_from, n_kicks, seed, stall, stall_limit):
-    """Iterated local search: segment-swap kicks, keep the result when not worse.
+    """Iterated local search: double-bridge kicks, keep the result when not worse.
 
     Runs n_kicks kicks or until `stall_limit` kicks in a row (counting the `stall` carried in)
-    have not shortened the route. Each kick is re-optimised around its six touched nodes
+    have not shortened the route. Each kick is re-optimised around its eight touched nodes
     only; its length change is summed move by move and a rejected kick is undone over the
     positions it changed, so a kick costs no O(N) pass. Returns (kicks run, stall count)."""
     np.random.seed(seed)
     m = route.size
-    window = min(m - 2, LOCAL_KICK_WINDOW)
-    if window < 3:
+    seg = min(KICK_SEGMENT, (m - 2) // 3)
+    if seg < 1:
         return 0, stall
     queued = np.zeros(m, np.bool_)
     best = _cost(d, route)
     saved = route.copy()
     span = np.empty(2, np.int64)
     gain = np.empty(1)
-    kicked = np.empty(6, np.int64)
+    kicked = np.empty(8, np.int64)
     buf = np.empty(m * 8 + 16, np.int64)
     block = np.empty(m, np.int64)
     done = 0
     while done < n_kicks and stall < stall_limit:
         done += 1
-        kind = np.random.random()
-        if kind < LONG_KICK_SHARE:
-            q0 = _long_edge_cut(d, route, long_from, -1, -1)
-            q1 = _long_edge_cut(d, route, long_from, q0, -1)
-            q2 = _long_edge_cut(d, route, long_from, q0, q1)
-            p1 = min(q0, q1, q2)
-            p3 = max(q0, q1, q2)
-            p2 = q0 + q1 + q2 - p1 - p3
+        if np.random.random() < LONG_KICK_SHARE:
+            q = np.empty(4, np.int64)
+            q[0] = _long_edge_cut(d, route, long_from, -1, -1)
+            q[1] = _long_edge_cut(d, route, long_from, q[0], -1)
+            q[2] = _long_edge_cut(d, route, long_from, q[0], q[1])
+            q[3] = _long_edge_cut(d, route, long_from, q[0], q[1])
+            q.sort()
+            if q[2] == q[3]:
+                continue
+            p1, p2, p3, p4 = q[0], q[1], q[2], q[3]
         else:
-            lo = 1 + np.random.randint(0, m - 1 - window)
-            # three distinct offsets in the window, without drawing a permutation
-            x = np.random.randint(0, window)
-            y = np.random.randint(0, window - 1)
-            y += y >= x
-            z = np.random.randint(0, window - 2)
-            z += z >= min(x, y)
-            z += z >= max(x, y)
-            p1 = lo + min(x, y, z)
-            p3 = lo + max(x, y, z) + 1
-            p2 = lo + x + y + z - min(x, y, z) - max(x, y, z) + 1
+            l1 = 1 + np.random.randint(0, seg)
+            l2 = 1 + np.random.randint(0, seg)
+            l3 = 1 + np.random.randint(0, seg)
+            p1 = 1 + np.random.randint(0, m - 1 - (l1 + l2 + l3))
+            p2 = p1 + l1
+            p3 = p2 + l2
+            p4 = p3 + l3
+        # a B C D y -> a D C B y: four edges changed
         a, b, c = route[p1 - 1], route[p1], route[p2 - 1]
         e, f, g = route[p2], route[p3 - 1], route[p3]
-        gain[0] = d[a, e] + d[f, b] + d[c, g] - d[a, b] - d[c, e] - d[f, g]
+        h, y = route[p4 - 1], route[p4]
+        gain[0] = (d[a, g] + d[h, e] + d[f, b] + d[c, y]
+                   - d[a, b] - d[c, e] - d[f, g] - d[h, y])
         k = 0
+        for i in range(p3, p4):
+            block[k] = route[i]
+            k += 1
         for i in range(p2, p3):
             block[k] = route[i]
             k += 1
         for i in range(p1, p2):
             block[k] = route[i]
             k += 1
-        for i in range(p1, p3):
+        for i in range(p1, p4):
             route[i] = block[i - p1]
             pos[route[i]] = i
         span[0] = p1
-        span[1] = p3 - 1
+        span[1] = p4 - 1
         kicked[0], kicked[1], kicked[2] = a, b, c
         kicked[3], kicked[4], kicked[5] = e, f, g
+        kicked[6], kicked[7] = h, y
         for t in kicked:
             queued[t] = True
         _local_search(d, route, pos, nbr, kicked, queued, span, gain, buf)
