@@ -1,10 +1,12 @@
 """TSP orders against brute force, determinism, bad input."""
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 from scipy.sparse.csgraph import minimum_spanning_tree
 
-from vlpa_planning import tsp
+from vlpa_planning import tsp, tsplib
 from vlpa_planning.errors import PlanningCode, PlanningError
 
 
@@ -174,3 +176,26 @@ def test_lk_changes_routes_by_the_length_it_reports():
 
 def _edges(route):
     return sorted(tuple(sorted(e)) for e in zip(route, route[1:]))
+
+
+TSPLIB_P654 = Path(__file__).resolve().parents[2].parent / 'shared' / 'benchmark' / 'tsplib' / \
+    'p654.tsp'
+
+
+@pytest.mark.skipif(not TSPLIB_P654.is_file(), reason='no shared TSPLIB set')
+def test_kicks_never_lengthen_the_route_on_clustered_targets():
+    # p654: few long edges between clusters, so the long-edge kicks often draw a cut twice
+    d = tsp._extended(tsplib.read(TSPLIB_P654).distances(), True)
+    nbr = tsp._candidates(d)
+    long_from = d[np.arange(len(d)), nbr[:, tsp.LONG_EDGE_RANK]]
+    route = tsp._nearest_neighbour(d)
+    pos = np.empty_like(route)
+    pos[route] = np.arange(len(d))
+    cost, stall = tsp._cost(d, route), 0
+    for block in range(200):
+        _, stall = tsp._kicks(d, route, pos, nbr, long_from, tsp.KICKS_PER_CALL,
+                              1 + block * tsp.KICKS_PER_CALL, stall, 10 ** 9)
+        assert np.array_equal(pos[route], np.arange(len(d)))
+        assert tsp._cost(d, route) <= cost, f'block {block}'
+        cost = tsp._cost(d, route)
+    assert sorted(route) == list(range(len(d)))

@@ -556,9 +556,9 @@ def _kicks(d, route, pos, nbr, long_from, n_kicks, seed, stall, stall_limit):
             q[1] = _long_edge_cut(d, route, long_from, q[0], -1)
             q[2] = _long_edge_cut(d, route, long_from, q[0], q[1])
             q[3] = _long_edge_cut(d, route, long_from, q[0], q[1])
-            q.sort()
-            if q[2] == q[3]:
+            if q[3] == q[2]:  # the four cuts must differ
                 continue
+            q.sort()
             p1, p2, p3, p4 = q[0], q[1], q[2], q[3]
         else:
             l1 = 1 + np.random.randint(0, seg)
