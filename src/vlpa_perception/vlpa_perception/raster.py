@@ -130,7 +130,7 @@ def read_image(path: str | Path, max_side_px: int = MAX_SIDE_PX
                 f'{path}: the header says {info.width_px}x{info.height_px} px, larger than '
                 f'{max_side_px} px a side (refused before reading)')
         try:
-            image, valid = _tiff_rgb(path, dataset)
+            image, valid = _masked_rgb(dataset, _rgb_bands(path, dataset))
         except RasterioError as exc:
             raise PerceptionError(PerceptionCode.BAD_IMAGE,
                                   f'{path}: unreadable pixels ({exc})') from exc
@@ -148,14 +148,10 @@ class RasterSource:
         area = RasterWindow(window.x, window.y, window.width, window.height)
         try:
             with _open_tiff(self.path) as dataset:
-                image = np.moveaxis(dataset.read(self._bands, window=area), 0, -1)
-                valid = dataset.dataset_mask(window=area) > 0
+                return _masked_rgb(dataset, self._bands, area)[0]
         except RasterioError as exc:
             raise PerceptionError(PerceptionCode.BAD_IMAGE,
                                   f'{self.path}: unreadable pixels ({exc})') from exc
-        image = np.ascontiguousarray(image)
-        image[~valid] = 0
-        return image
 
 
 def open_image(path: str | Path, max_area_px: int = MAX_AREA_PX
@@ -294,10 +290,12 @@ def _tiff_info(path: Path, dataset) -> RasterInfo:
     return _georeferenced(path, width, height, dataset.transform.to_gdal(), crs, 'GeoTIFF tags')
 
 
-def _tiff_rgb(path: Path, dataset) -> tuple[np.ndarray, np.ndarray]:
-    """RGB uint8 bands (one or two bands: grey) and the mask of the pixels with data."""
-    image = np.ascontiguousarray(np.moveaxis(dataset.read(_rgb_bands(path, dataset)), 0, -1))
-    valid = dataset.dataset_mask() > 0
+def _masked_rgb(dataset, bands: list[int], window: RasterWindow | None = None
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """The RGB pixels of `bands` (of the window, or all), black where there is no data, and
+    the mask of the pixels with data."""
+    image = np.ascontiguousarray(np.moveaxis(dataset.read(bands, window=window), 0, -1))
+    valid = dataset.dataset_mask(window=window) > 0
     image[~valid] = 0
     return image, valid
 
