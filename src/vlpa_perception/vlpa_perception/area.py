@@ -14,6 +14,7 @@ windows saw it, with its most interior pixel as its point.
 Only one window's pixels are read at a time (`ImageSource.read`), so memory follows the window,
 not the area. The merge rasterises the outlines it joins, at most MERGE_SIDE_PX a side.
 """
+import functools
 import math
 from dataclasses import dataclass, replace
 from typing import Callable, Protocol, Sequence
@@ -192,6 +193,19 @@ def _merged(group: list[tuple[int, PointedObject]]) -> list[PointedObject]:
     return merged
 
 
+def window_tasks(backend: PointingBackend, source: ImageSource, labels: Sequence[str],
+                 region_labels: frozenset[str], metres_per_px: float | None,
+                 notes: list[str], window_px: int, overlap_px: int,
+                 region_params: RegionParams = RegionParams()) -> list[Callable[[], list]]:
+    """One task per window of `source` (ValueError for windows `cut_windows` refuses): each
+    reads its window and gives `point_window`'s objects; `merge_windows` joins their results."""
+    def task(window: Window) -> list[PointedObject]:
+        return point_window(backend, source.read(window), window, labels, region_labels,
+                            metres_per_px, notes, region_params)
+    return [functools.partial(task, window)
+            for window in cut_windows(source.width, source.height, window_px, overlap_px)]
+
+
 def point_area(backend: PointingBackend, source: ImageSource, labels: Sequence[str],
                region_labels: frozenset[str], metres_per_px: float | None,
                notes: list[str], window_px: int, overlap_px: int,
@@ -199,11 +213,11 @@ def point_area(backend: PointingBackend, source: ImageSource, labels: Sequence[s
                region_params: RegionParams = RegionParams()) -> list[PointedObject]:
     """Every object of `labels` in `source`, window after window (`progress(done, total)`
     after each), merged."""
-    windows = cut_windows(source.width, source.height, window_px, overlap_px)
+    tasks = window_tasks(backend, source, labels, region_labels, metres_per_px, notes,
+                         window_px, overlap_px, region_params)
     per_window = []
-    for done, window in enumerate(windows, 1):
-        per_window.append(point_window(backend, source.read(window), window, labels,
-                                       region_labels, metres_per_px, notes, region_params))
+    for done, task in enumerate(tasks, 1):
+        per_window.append(task())
         if progress is not None:
-            progress(done, len(windows))
+            progress(done, len(tasks))
     return merge_windows(per_window, region_labels)

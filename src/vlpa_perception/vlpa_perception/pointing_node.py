@@ -22,7 +22,7 @@ from vlpa_planning.conversions import (default_home_pixel, error, georef_from_ms
 from vlpa_planning.errors import PlanningError
 from vlpa_planning.ros_common import LATCHED, PipelineSubscription, spin
 
-from vlpa_perception.area import ArraySource, cut_windows, merge_windows, point_window
+from vlpa_perception.area import ArraySource, merge_windows, window_tasks
 from vlpa_perception.errors import PerceptionCode, PerceptionError
 from vlpa_perception.image_roots import EVERYWHERE, confine_image_path
 from vlpa_perception.instruction import parse_instruction
@@ -240,21 +240,13 @@ class PointingNode(Node):
         window_px = max(self.get_parameter('window_px').value or window_px, MIN_WINDOW_PX)
         overlap = self.get_parameter('window_overlap_px').value
         overlap_px = min(overlap if overlap >= 0 else overlap_px, window_px // 2)
-        try:
-            windows = cut_windows(source.width, source.height, window_px, overlap_px)
-        except ValueError as exc:
-            raise PerceptionError(PerceptionCode.INVALID_INPUT, str(exc)) from exc
         params = RegionParams(
             fallback_radius_px=int(round(self.get_parameter('obstacle_radius_px').value)))
-        return [functools.partial(self._point_window, backend, source, window, labels,
-                                  region_labels, metres_per_px, notes, params)
-                for window in windows]
-
-    @staticmethod
-    def _point_window(backend, source, window, labels, region_labels, metres_per_px, notes,
-                      params):
-        return point_window(backend, source.read(window), window, labels, region_labels,
-                            metres_per_px, notes, params)
+        try:
+            return window_tasks(backend, source, labels, region_labels, metres_per_px, notes,
+                                window_px, overlap_px, params)
+        except ValueError as exc:
+            raise PerceptionError(PerceptionCode.INVALID_INPUT, str(exc)) from exc
 
     @staticmethod
     def _messages(per_window, region_labels, georef):
@@ -309,11 +301,11 @@ class PointingNode(Node):
         state = {}
 
         def prepare():
-            state.update(zip(('source', 'georef', 'notes', 'no_data', 'spec'),
-                             self._prepare_scene(scene, request)))
-            return self._window_tasks(state['source'], state['spec'].targets
-                                      + state['spec'].obstacles, state['georef'],
-                                      state['notes'], self._region_labels(state['spec']))
+            source, *found = self._prepare_scene(scene, request)
+            state.update(zip(('georef', 'notes', 'no_data', 'spec'), found))
+            return self._window_tasks(source, state['spec'].targets + state['spec'].obstacles,
+                                      state['georef'], state['notes'],
+                                      self._region_labels(state['spec']))
 
         def finish(per_window):
             self._fill_scene(scene, request, per_window, **state)
@@ -363,8 +355,8 @@ class PointingNode(Node):
         scene.georef = georef_to_msg(georef)
         return source, georef, notes, no_data, spec
 
-    def _fill_scene(self, scene: Scene, request: MissionRequest, per_window, source, georef,
-                    notes, no_data, spec) -> None:
+    def _fill_scene(self, scene: Scene, request: MissionRequest, per_window, georef, notes,
+                    no_data, spec) -> None:
         objects = self._messages(per_window, self._region_labels(spec), georef)
         scene.warnings.extend(notes)
         scene.targets = [o for o in objects if o.label in spec.targets]
