@@ -282,16 +282,12 @@ class MissionNode(Node):
         """As _wait_answer, the stage's silence counted from its latest progress, never past
         `latest` (monotonic)."""
         run.heard = time.monotonic()
-        return self._wait_answer(run.mission_id, key, timeout_s,
-                                 lambda: run.handle.is_cancel_requested,
-                                 lambda: min(run.heard + timeout_s, latest))
+        return self._wait_answer(run.mission_id, key, lambda: min(run.heard + timeout_s, latest),
+                                 lambda: run.handle.is_cancel_requested)
 
-    def _wait_answer(self, mission_id: str, key: str, timeout_s: float, canceled,
-                     deadline=None):
+    def _wait_answer(self, mission_id: str, key: str, deadline, canceled):
         """The stage answer `key` of a mission in _answers; 'canceled' when canceled() or the
-        node stops first, None after timeout_s (or at `deadline()`, monotonic, when given)."""
-        until = time.monotonic() + timeout_s
-        deadline = deadline or (lambda: until)
+        node stops first, None once past `deadline()` (monotonic; it may move)."""
         with self._cond:
             while key not in self._answers[mission_id]:
                 if canceled() or self._stopping or not rclpy.ok():
@@ -552,7 +548,8 @@ class MissionNode(Node):
         try:
             self._route_pub.publish(route)
             timeout = self.get_parameter('stage_timeout_s').value
-            status = self._wait_answer(route.mission_id, 'status', timeout, lambda: False)
+            until = time.monotonic() + timeout
+            status = self._wait_answer(route.mission_id, 'status', lambda: until, lambda: False)
         finally:
             with self._cond:
                 self._answers.pop(route.mission_id, None)

@@ -65,14 +65,7 @@ def ours(dist, visit, limit, budget_s):
 
 
 def cut_tour(dist, visit, limit, budget_s):
-    tour = tsp.solve(dist, True, 'auto', budget_s).order
-    plan = []
-    for part in sorties.split_tour(dist, visit, tour, limit):
-        nodes = [0] + [t + 1 for t in part]
-        own = [part[i] for i in tsp.solve(dist[np.ix_(nodes, nodes)], True, 'auto',
-                                          budget_s).order]
-        plan.append(min(part, own, key=lambda p: sorties.sortie_length(dist, visit, p)))
-    return plan
+    return sorties.plan_sorties(dist, limit, visit, budget_s, routing=False).sorties
 
 
 def pyvrp_plan(dist, visit, limit, seconds):
