@@ -1,7 +1,9 @@
-"""Obstacle rasterisation: windowed discs and polygons equal a whole-tile rasterisation."""
+"""Obstacle rasterisation: windowed discs and polygons equal a whole-tile rasterisation, and the
+grown margin equals a Euclidean distance transform of it (scipy's, as the oracle)."""
 
 import numpy as np
 import pytest
+from scipy.ndimage import distance_transform_edt
 
 from vlpa_planning.grid import ObstacleGrid
 
@@ -35,3 +37,45 @@ def test_windowed_rasterisation_equals_whole_tile(seed):
     expected = _whole_tile(width, height, discs, polygons)
     assert expected.any() and not expected.all()
     np.testing.assert_array_equal(grid.occupied, expected)
+
+
+def _pooled(pixels, cell_px, shape):
+    """Cells holding any True pixel centre (the module's pooling rule, pixel by pixel)."""
+    cells = np.zeros(shape, bool)
+    rows = np.floor((np.arange(pixels.shape[0]) + 0.5) / cell_px).astype(int)
+    cols = np.floor((np.arange(pixels.shape[1]) + 0.5) / cell_px).astype(int)
+    rr, cc = np.nonzero(pixels)
+    cells[rows[rr], cols[cc]] = True
+    return cells
+
+
+@pytest.mark.parametrize('seed', range(40))
+def test_margin_equals_distance_transform(seed):
+    rng = np.random.default_rng(100 + seed)
+    width, height = int(rng.integers(5, 130)), int(rng.integers(5, 130))
+    cell_px = float(rng.choice([1.0, 2.0, 3.3, 5.0, 7.5]))
+    metres_per_px = (1.0, 1.0) if seed % 4 == 0 else \
+        (float(rng.uniform(0.3, 2.0)), float(rng.uniform(0.3, 2.0)))
+    margin = float(rng.choice([1.0, 2.0, rng.uniform(0.1, 40.0)]))
+    discs = [(float(rng.uniform(-10, width + 10)), float(rng.uniform(-10, height + 10)),
+              float(rng.uniform(0, 8)))]
+    polygons = [[(float(x), float(y)) for x, y in rng.uniform(-15, 140, (int(k), 2))]
+                for k in rng.integers(3, 8, 2)]
+    grid = ObstacleGrid.from_obstacles(width, height, cell_px, discs=discs, polygons=polygons,
+                                       margin_m=margin, metres_per_px=metres_per_px)
+    pixels = _whole_tile(width, height, discs, polygons)
+    if pixels.any():
+        mx, my = metres_per_px
+        pixels = distance_transform_edt(~pixels, sampling=(my, mx)) <= margin
+    np.testing.assert_array_equal(grid.occupied, _pooled(pixels, cell_px, grid.occupied.shape))
+
+
+def test_margin_on_exact_pixel_distances():
+    """A margin of exactly k pixels reaches the pixels k away and not one further."""
+    grid = ObstacleGrid.from_obstacles(21, 21, 1.0, discs=[(10.5, 10.5, 0.0)], margin_m=3.0)
+    rows, cols = np.nonzero(grid.occupied)
+    d2 = (rows - 10) ** 2 + (cols - 10) ** 2
+    assert d2.max() == 9 and grid.occupied[10, 13] and grid.occupied[10, 7]
+    assert not grid.occupied[12, 13]   # sqrt(13) > 3
+    assert grid.occupied.sum() == sum(1 for r in range(-3, 4) for c in range(-3, 4)
+                                      if r * r + c * c <= 9)

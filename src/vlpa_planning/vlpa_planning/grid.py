@@ -13,14 +13,18 @@ on the ground (about 2 % apart at 43 N), so x and y steps have their own lengths
 A pixel is an obstacle when its centre lies in a disc, a polygon (even-odd rule) or a mask;
 the safety margin then grows obstacles by that ground distance (Euclidean, per-axis scale);
 a cell is occupied when any pixel whose centre lies in it is an obstacle.
+
+Building costs time linear in the pixels, whatever the margin: polygons are filled scanline by
+scanline, and the margin is grown row by row from each column's nearest obstacle pixel above and
+below (kept incrementally), straight into the cells, so the grown pixels are never stored.
 """
 
 import math
 from dataclasses import dataclass
 from typing import Optional, Sequence
 
+import numba
 import numpy as np
-from scipy.ndimage import distance_transform_edt
 
 from vlpa_planning.errors import PlanningCode, PlanningError
 
@@ -107,23 +111,32 @@ class ObstacleGrid:
             pixels[rows, cols] |= ((xs[None, cols] - x) ** 2 + (ys[rows, None] - y) ** 2) <= r * r
         for polygon in polygons:
             poly = np.asarray(polygon, dtype=float)
-            if poly.ndim == 2 and poly.shape[1] == 2 and poly.shape[0] > 0:
-                rows = _window(ys, poly[:, 1].min(), poly[:, 1].max())
-                cols = _window(xs, poly[:, 0].min(), poly[:, 0].max())
-            else:
-                rows, cols = slice(None), slice(None)
-            pixels[rows, cols] |= _polygon_mask(poly, xs[cols], ys[rows])
+            if poly.ndim != 2 or poly.shape[0] < 3 or poly.shape[1] != 2:
+                raise PlanningError(PlanningCode.INVALID_INPUT, f'polygon needs >= 3 (x, y) '
+                                    f'vertices, got shape {poly.shape}')
+            if not np.isfinite(poly).all():
+                raise PlanningError(PlanningCode.INVALID_INPUT,
+                                    'polygon vertices must be finite')
+            _fill_polygon(pixels, np.ascontiguousarray(poly))
         for mask in masks:
             mask = np.asarray(mask, dtype=bool)
             if mask.shape != pixels.shape:
                 raise PlanningError(PlanningCode.INVALID_INPUT,
                                     f'mask shape {mask.shape} != tile {pixels.shape}')
             pixels |= mask
-        if margin_m > 0 and pixels.any():
-            mx, my = metres_per_px
-            pixels = distance_transform_edt(~pixels, sampling=(my, mx)) <= margin_m
-        return cls(_pool_cells(pixels, cell_px), float(cell_px), width_px, height_px,
-                   (float(metres_per_px[0]), float(metres_per_px[1])))
+        if not cell_px >= 1.0:
+            raise PlanningError(PlanningCode.INVALID_INPUT,
+                                f'cell size {cell_px} px must be at least one pixel')
+        mx, my = (float(v) for v in metres_per_px)
+        if not min(mx, my) > 0:
+            raise PlanningError(PlanningCode.INVALID_INPUT,
+                                f'metres per pixel {metres_per_px} must be positive')
+        cells = np.zeros((math.ceil(height_px / cell_px), math.ceil(width_px / cell_px)), bool)
+        cell_of_col = np.floor((np.arange(width_px) + 0.5) / cell_px).astype(np.int64)
+        cell_of_row = np.floor((np.arange(height_px) + 0.5) / cell_px).astype(np.int64)
+        _grow_into_cells(pixels, _half_widths(margin_m, mx, my), cell_of_row, cell_of_col,
+                         cells)
+        return cls(cells, float(cell_px), width_px, height_px, (mx, my))
 
     @property
     def n_rows(self) -> int:
@@ -246,39 +259,114 @@ def _window(centres: np.ndarray, lo: float, hi: float) -> slice:
     return slice(max(0, math.floor(lo)), max(0, min(centres.size, math.ceil(hi) + 1)))
 
 
-def _polygon_mask(poly: np.ndarray, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
-    if poly.ndim != 2 or poly.shape[0] < 3 or poly.shape[1] != 2:
-        raise PlanningError(PlanningCode.INVALID_INPUT,
-                            f'polygon needs >= 3 (x, y) vertices, got shape {poly.shape}')
-    inside = np.zeros((ys.size, xs.size), dtype=bool)
-    px, py = xs[None, :], ys[:, None]
-    for (x0, y0), (x1, y1) in zip(poly, np.roll(poly, -1, axis=0)):
-        if y0 == y1:
+def _half_widths(margin_m: float, mx: float, my: float) -> np.ndarray:
+    """half_widths[dy]: the most pixels dx with (dx mx)^2 + (dy my)^2 <= margin^2, for every
+    row offset dy the margin reaches (one entry, 0, without a margin)."""
+    reach = int(math.floor(margin_m / my)) if margin_m > 0 else 0
+    while reach > 0 and (reach * my) ** 2 > margin_m * margin_m:
+        reach -= 1
+    out = np.zeros(reach + 1, np.int64)
+    for dy in range(reach + 1):
+        left = margin_m * margin_m - (dy * my) ** 2
+        dx = int(math.floor(math.sqrt(max(left, 0.0)) / mx))
+        while dx > 0 and (dx * mx) ** 2 > left:
+            dx -= 1
+        while ((dx + 1) * mx) ** 2 <= left:
+            dx += 1
+        out[dy] = dx
+    return out
+
+
+@numba.njit(cache=True)
+def _fill_polygon(pixels, poly):
+    """OR into `pixels` the pixels whose centres the polygon holds (even-odd rule): on each
+    row, a crossing edge at x flips every pixel whose centre lies left of x."""
+    height, width = pixels.shape
+    n = poly.shape[0]
+    y_lo, y_hi = poly[:, 1].min(), poly[:, 1].max()
+    row0 = max(0, int(math.floor(y_lo - 0.5)))
+    row1 = min(height, int(math.ceil(y_hi + 0.5)) + 1)
+    flips = np.zeros(width + 1, np.uint8)
+    for row in range(row0, row1):
+        py = row + 0.5
+        flips[:] = 0
+        crossed = False
+        for i in range(n):
+            x0, y0 = poly[i, 0], poly[i, 1]
+            x1, y1 = poly[(i + 1) % n, 0], poly[(i + 1) % n, 1]
+            if y0 == y1 or py < min(y0, y1) or py >= max(y0, y1):
+                continue
+            x_at = x0 + (py - y0) * (x1 - x0) / (y1 - y0)
+            # pixels with centre col + 0.5 < x_at: cols 0 .. ceil(x_at - 0.5) - 1
+            end = int(math.ceil(x_at - 0.5))
+            if end > 0:
+                flips[0] ^= 1
+                flips[min(end, width)] ^= 1
+                crossed = True
+        if crossed:
+            inside = 0
+            for col in range(width):
+                inside ^= flips[col]
+                if inside:
+                    pixels[row, col] = True
+
+
+@numba.njit(cache=True)
+def _grow_into_cells(pixels, half_widths, cell_of_row, cell_of_col, cells):
+    """Mark the cells holding a pixel within the margin of an obstacle pixel.
+
+    A pixel is within it when some obstacle pixel dx columns and dy rows away has
+    dy <= reach and |dx| <= half_widths[dy]; per column only its nearest obstacle pixel above or
+    below counts, as the half width shrinks with dy. `above` holds each column's last obstacle
+    row up to the current one; `below` its first obstacle row from the current one, searched
+    forward only when the previous one has been passed, so each row is examined once or twice.
+    """
+    height, width = pixels.shape
+    reach = half_widths.size - 1
+    none = -(1 << 40)
+    above = np.full(width, none, np.int64)
+    below = np.full(width, none, np.int64)
+    searched = np.full(width, -1, np.int64)   # rows up to this were searched for `below`
+    nearest_dy = np.empty(width, np.int64)   # -1: no obstacle pixel within reach
+    span_end = np.empty(width, np.int64)     # at a span's first column, the last it covers
+    for row in range(height):
+        last = min(height - 1, row + reach)
+        any_near = False
+        for col in range(width):
+            if pixels[row, col]:
+                above[col] = row
+            if below[col] < row:
+                below[col] = none
+                r = max(searched[col] + 1, row)
+                while r <= last:
+                    if pixels[r, col]:
+                        below[col] = r
+                        break
+                    r += 1
+                searched[col] = r if below[col] != none else last
+            dy = reach + 1
+            if row - above[col] <= reach:
+                dy = row - above[col]
+            if below[col] != none and below[col] - row < dy:
+                dy = below[col] - row
+            if dy <= reach:
+                nearest_dy[col] = dy
+                any_near = True
+            else:
+                nearest_dy[col] = -1
+        if not any_near:
             continue
-        crosses = (py >= min(y0, y1)) & (py < max(y0, y1))
-        x_at = x0 + (py - y0) * (x1 - x0) / (y1 - y0)
-        inside ^= crosses & (px < x_at)
-    return inside
-
-
-def _pool_cells(pixels: np.ndarray, cell_px: float) -> np.ndarray:
-    """Cell occupied when any pixel whose centre lies in it is occupied."""
-    if not cell_px >= 1.0:
-        raise PlanningError(PlanningCode.INVALID_INPUT,
-                            f'cell size {cell_px} px must be at least one pixel')
-    cells = np.zeros((math.ceil(pixels.shape[0] / cell_px),
-                      math.ceil(pixels.shape[1] / cell_px)), dtype=bool)
-    any_rows, any_cols = np.flatnonzero(pixels.any(axis=1)), np.flatnonzero(pixels.any(axis=0))
-    if any_rows.size == 0:
-        return cells
-    r0, c0 = int(any_rows[0]), int(any_cols[0])  # pixels outside this box are all free
-    pixels = pixels[r0:any_rows[-1] + 1, c0:any_cols[-1] + 1]
-    h, w = pixels.shape
-    rows = np.floor((np.arange(r0, r0 + h) + 0.5) / cell_px).astype(int)
-    cols = np.floor((np.arange(c0, c0 + w) + 0.5) / cell_px).astype(int)
-    row_starts = np.flatnonzero(np.diff(rows, prepend=-1))
-    col_starts = np.flatnonzero(np.diff(cols, prepend=-1))
-    pooled = np.logical_or.reduceat(np.logical_or.reduceat(pixels, row_starts, axis=0),
-                                    col_starts, axis=1)
-    cells[np.ix_(rows[row_starts], cols[col_starts])] = pooled
-    return cells
+        span_end[:] = -1
+        for col in range(width):
+            dy = nearest_dy[col]
+            if dy >= 0:
+                w = half_widths[dy]
+                lo = max(0, col - w)
+                span_end[lo] = max(span_end[lo], col + w)
+        reach_to = -1
+        cell_row = cell_of_row[row]
+        for col in range(width):
+            if span_end[col] > reach_to:
+                reach_to = span_end[col]
+            if col <= reach_to:
+                cells[cell_row, cell_of_col[col]] = True

@@ -636,7 +636,8 @@ def warm_up() -> None:
 
     Runs every solver path (exact and ILS, open and closed, straight and A* legs, the sparse
     distances) on a small map and raises PlanningError(UNKNOWN) if one of them does not succeed."""
-    grid = ObstacleGrid.from_obstacles(40, 40, 1.0, discs=[(20.0, 20.0, 5.0)])
+    grid = ObstacleGrid.from_obstacles(40, 40, 1.0, discs=[(20.0, 20.0, 5.0)],
+                                       polygons=[[(37, 37), (39, 37), (37, 39)]], margin_m=1.0)
     ring = [(20.0 + 15.0 * math.cos(a), 20.0 + 15.0 * math.sin(a))
             for a in np.linspace(0.0, 2.0 * math.pi, tsp.EXACT_MAX_TARGETS + 2, endpoint=False)]
     search_for(grid).neighbour_distances([(2.0, 2.0)] + ring, 4)
