@@ -19,3 +19,12 @@ def test_small_area_scene_sparse_and_dense(capsys, monkeypatch):
     assert area.main(['--quick']) == 0
     out = capsys.readouterr().out
     assert ' dense ' in out and ' sparse ' in out and 'settled_M' in out
+
+
+def test_small_area_as_sorties_against_the_reference():
+    planner.warm_up()
+    run = area.run_once(1024, 80, 7, planner.NEIGHBOURS, 0.3, reference_s=1.0)
+    assert run['sorties'] >= 3          # the limit is a fifth of the tour
+    assert run['over'] == 0 and run['blocked'] == 0
+    assert run['reference'] > 0
+    assert abs(run['length'] / run['reference'] - 1) < 0.1

@@ -1,17 +1,24 @@
-"""`vlpa bench area`: planning over whole areas (2048 to 16384 px square), sparse against dense.
+"""`vlpa bench area`: planning over whole areas (2048 to 16384 px square), sparse against dense,
+one flight or sorties against a reference.
 
 Scenes are made here: lakes as wobbly 28-vertex polygons (as `vlpa_perception.synthetic` draws
-them) over about 12 % of the area, from ponds of size/256 px to lakes of size/24 px radius,
-rasterised with OpenCV into one mask for the grid (5 px cells, 1.5 x 1.47 m/px); targets half
-in villages (clusters) and half scattered, on free cells; home at (10 %, 10 %). Each run plans
-a closed tour in a fresh process (so its peak RSS is its own) and prints the time of each
-stage: grid (`ObstacleGrid.from_obstacles`), distances (`planner.estimate_distances` alone),
-order (`planner.order_targets`: distances again on the planner's own search, TSP, lower
-bounds corrected, re-order), refine (`planner.refine_route`), total = order + refine, the
+them) over about 12 % of the area, from ponds of size/256 px to lakes of size/24 px radius; the
+grid is built from them as the nodes build it (polygons, a 5 m safety margin, 5 px cells,
+1.5 x 1.47 m/px); targets half in villages (clusters) and half scattered, on free cells; home
+at (10 %, 10 %). Each run plans in a fresh process (so its peak RSS is its own) and prints the
+time of each stage: grid (`ObstacleGrid.from_obstacles`), distances
+(`planner.estimate_distances` alone), order (`planner.order_targets`, or `order_sorties`:
+distances again on the planner's own search, TSP or sorties, lower bounds corrected,
+re-order), refine (`planner.refine_route` or `refine_sorties`), total = order + refine, the
 refined length, the cells the distance searches settled and the refined segments that touch
 an obstacle (coll, must be 0).
-`dense` is today's all-pairs matrix (`neighbours=None`), run only where it finishes in
-reasonable time; `sparse` is the default (`planner.NEIGHBOURS` nearest).
+Kinds: `dense` is the all-pairs matrix (`neighbours=None`, the path before sparse distances),
+run only where it finishes in reasonable time; `sparse` is the default (`planner.NEIGHBOURS`
+nearest), one closed tour; `sorties` (with --sorties) is sparse with a flight limit of a fifth
+of the tour (at least 2.5 x the farthest round trip) and a 30 m orbit at each target, its
+length counting the orbits, and its gap taken against PyVRP run alone for --reference-s on the
+same distances (the estimate's: lower bounds where not searched, so the reference is if
+anything too short).
 """
 
 import argparse
@@ -23,17 +30,19 @@ import resource
 import statistics
 import time
 
-import cv2
 import numpy as np
 
-from vlpa_planning import planner
+from vlpa_planning import planner, sorties, tsp
 from vlpa_planning.astar import GridSearch
 from vlpa_planning.errors import PlanningCode
 from vlpa_planning.grid import ObstacleGrid
 
 CELL_PX = 5.0
 METRES_PER_PX = (1.5, 1.47)
+MARGIN_M = 5.0  # the nodes' default safety_margin_m
 LAKE_SHARE = 0.12
+ORBIT_M = 30.0
+DECIMETRES = 10.0  # PyVRP's integer distances
 # (size px, targets, run dense too)
 FULL = ((2048, 100, True), (2048, 300, True), (8192, 300, False), (8192, 1000, False),
         (8192, 2000, False), (16384, 1000, False), (16384, 2000, False))
@@ -56,10 +65,15 @@ def lakes(size: int, rng) -> list[np.ndarray]:
 
 
 def make_grid(size: int, polygons) -> ObstacleGrid:
-    mask = np.zeros((size, size), np.uint8)
-    cv2.fillPoly(mask, [np.round(p).astype(np.int32) for p in polygons], 1)
-    return ObstacleGrid.from_obstacles(size, size, CELL_PX, masks=[mask.view(bool)],
-                                       metres_per_px=METRES_PER_PX)
+    return ObstacleGrid.from_obstacles(size, size, CELL_PX, polygons=polygons,
+                                       margin_m=MARGIN_M, metres_per_px=METRES_PER_PX)
+
+
+def home_of(grid: ObstacleGrid) -> tuple[float, float]:
+    """The first free point on the diagonal from (10 %, 10 %)."""
+    size = grid.width_px
+    return next(p for p in ((size * 0.1 + d, size * 0.1 + d) for d in range(0, size, 7))
+                if grid.is_free(*p))
 
 
 def targets(grid: ObstacleGrid, home, n: int, rng) -> list[tuple[float, float]]:
@@ -78,39 +92,100 @@ def targets(grid: ObstacleGrid, home, n: int, rng) -> list[tuple[float, float]]:
     return out
 
 
-def _plan(size: int, n: int, seed: int, neighbours, budget_s: float) -> dict:
+def flight_limit(dist, visit) -> float:
+    """A fifth of the closed tour with its visits, at least 2.5 x the farthest round trip."""
+    tour = tsp.solve(dist, True, 'auto', 1.0)
+    alone = dist[0, 1:] + visit + dist[1:, 0]
+    return max((tour.cost + visit.sum()) / 5.0, 2.5 * float(alone.max()))
+
+
+def check(plan, n: int, dist, visit, limit: float) -> float:
+    """The plan's total length; AssertionError if a target is missed or twice, or a sortie
+    is over the limit."""
+    seen = sorted(t for part in plan for t in part)
+    assert seen == list(range(n)), 'each target once'
+    lengths = [sorties.sortie_length(dist, visit, part) for part in plan]
+    assert max(lengths) <= limit * (1 + 1e-9), f'a sortie of {max(lengths):.1f} > {limit:.1f}'
+    return float(sum(lengths))
+
+
+def pyvrp_plan(dist, visit, limit, seconds):
+    """PyVRP alone for `seconds` (seed 1): the visits folded into the edges into each target,
+    decimetres as integers; the sorties as target indices."""
+    from pyvrp import Model
+    from pyvrp.stop import MaxRuntime
+    n = dist.shape[0] - 1
+    model = Model()
+    locations = [model.add_location(x=0, y=0) for _ in range(n + 1)]
+    model.add_depot(locations[0])
+    for location in locations[1:]:
+        model.add_client(location)
+    model.add_vehicle_type(num_available=n, max_distance=int(limit * DECIMETRES))
+    into = np.concatenate([[0.0], visit])
+    edges = dist + into[None, :]
+    edges[~np.isfinite(edges)] = sorties.UNREACHABLE_M
+    edges = np.floor(edges * DECIMETRES).astype(np.int64)
+    for i, a in enumerate(locations):
+        for j, b in enumerate(locations):
+            if i != j:
+                model.add_edge(a, b, distance=int(edges[i, j]))
+    result = model.solve(stop=MaxRuntime(seconds), seed=1, display=False)
+    if not result.is_feasible():
+        raise RuntimeError('PyVRP found no feasible plan')
+    # a route's activities: its depots and clients, a client's idx counting clients from 0
+    return tuple(tuple(a.idx for a in route if a.is_client()) for route in result.best.routes())
+
+
+def _plan(size: int, n: int, seed: int, neighbours, budget_s: float,
+          reference_s: float = 0.0) -> dict:
+    """One scene planned; with reference_s, as sorties and against PyVRP for that long."""
     rng = np.random.default_rng(seed)
     polygons = lakes(size, rng)
     t0 = time.perf_counter()
     grid = make_grid(size, polygons)
     t_grid = time.perf_counter() - t0
-    home = next(p for p in ((size * 0.1 + d, size * 0.1 + d) for d in range(0, size, 7))
-                if grid.is_free(*p))
+    home = home_of(grid)
     pts = targets(grid, home, n, rng)
     apart = GridSearch(grid)  # not the planner's, whose matrix cache would hide the cost
     t0 = time.perf_counter()
-    planner.estimate_distances(apart, [home] + pts, neighbours=neighbours)
+    dist, _exact = planner.estimate_distances(apart, [home] + pts, neighbours=neighbours)
     t_dist = time.perf_counter() - t0
     settled = apart.cells_settled
     search = planner.search_for(grid)
+    visit = np.full(n, sorties.orbit_length(ORBIT_M, 1.0)) if reference_s else np.zeros(n)
+    limit = flight_limit(dist, visit) if reference_s else 0.0
     t0 = time.perf_counter()
-    order = planner.order_targets(home, pts, grid, True, budget_s, neighbours=neighbours)
+    if reference_s:
+        order = planner.order_sorties(home, pts, grid, limit, visit, budget_s,
+                                      neighbours=neighbours)
+    else:
+        order = planner.order_targets(home, pts, grid, True, budget_s, neighbours=neighbours)
     t_order = time.perf_counter() - t0
     if order.code != PlanningCode.SUCCESS:
         raise RuntimeError(f'{size} px, {n} targets: {order.code.name} {order.message}')
+    ordered = [order.targets_px[i] for i in order.order]
     t0 = time.perf_counter()
-    refined = planner.refine_route(home, [order.targets_px[i] for i in order.order], grid, True,
-                                   target_ids=order.order)
+    if reference_s:
+        refined = planner.refine_sorties(home, ordered, order.sortie_starts, grid, limit,
+                                         visit[list(order.order)], target_ids=order.order)
+    else:
+        refined = planner.refine_route(home, ordered, grid, True, target_ids=order.order)
     t_refine = time.perf_counter() - t0
     if refined.code != PlanningCode.SUCCESS:
         raise RuntimeError(f'{size} px, {n} targets: {refined.code.name} {refined.message}')
+    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2 ** 20
     blocked = sum(not search.line_clear(a, b) for leg in refined.legs
                   for a, b in zip(leg, leg[1:]))
-    return dict(grid=t_grid, dist=t_dist, order=t_order, refine=t_refine,
-                total=t_order + t_refine, length=refined.total_length,
-                estimate=order.total_length, settled=settled, blocked=blocked,
-                lake_share=float(grid.occupied.mean()),
-                rss=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2 ** 20)
+    out = dict(grid=t_grid, dist=t_dist, order=t_order, refine=t_refine,
+               total=t_order + t_refine, length=refined.total_length + visit.sum(),
+               estimate=order.total_length, settled=settled, blocked=blocked,
+               lake_share=float(grid.occupied.mean()), rss=rss,
+               sorties=len(refined.sortie_starts) or 1, over=0, reference=0.0)
+    if reference_s:
+        out['over'] = sum(length > limit * (1 + 1e-9) for length in refined.sortie_lengths)
+        out['reference'] = check(pyvrp_plan(dist, visit, limit, reference_s), n, dist, visit,
+                                 limit)
+    return out
 
 
 def _child(conn, *args):
@@ -121,11 +196,13 @@ def _child(conn, *args):
     conn.close()
 
 
-def run_once(size: int, n: int, seed: int, neighbours, budget_s: float) -> dict:
+def run_once(size: int, n: int, seed: int, neighbours, budget_s: float,
+             reference_s: float = 0.0) -> dict:
     """One `_plan` in a forked process (its own peak RSS, in GiB, and no shared caches)."""
     ctx = multiprocessing.get_context('fork')
     parent, child = ctx.Pipe(duplex=False)
-    proc = ctx.Process(target=_child, args=(child, size, n, seed, neighbours, budget_s))
+    proc = ctx.Process(target=_child,
+                       args=(child, size, n, seed, neighbours, budget_s, reference_s))
     proc.start()
     child.close()
     result = parent.recv()
@@ -137,11 +214,13 @@ def run_once(size: int, n: int, seed: int, neighbours, budget_s: float) -> dict:
 
 def _row(size, n, kind, runs, ref):
     med = {key: statistics.median(r[key] for r in runs) for key in runs[0]}
+    ref = med['reference'] or ref
     gap = f'{100 * (med["length"] / ref - 1):+7.2f}' if ref else f'{"":>7}'
     return (f'{size:>5} {n:>5} {kind:>7} {med["grid"]:>6.2f} {med["dist"]:>7.2f} '
             f'{med["order"]:>7.2f} {med["refine"]:>7.2f} {med["total"]:>7.2f} '
             f'{med["rss"]:>6.2f} {med["length"] / 1000:>9.2f} {gap} '
-            f'{med["settled"] / 1e6:>9.1f} {med["blocked"]:>4}')
+            f'{med["settled"] / 1e6:>9.1f} {med["blocked"]:>4} {med["sorties"]:>7g} '
+            f'{med["over"]:>4g}')
 
 
 def main(argv=None):
@@ -155,28 +234,41 @@ def main(argv=None):
     parser.add_argument('--neighbours', type=int, default=planner.NEIGHBOURS,
                         help='nearest neighbours searched per target (sparse)')
     parser.add_argument('--no-dense', action='store_true', help='skip the dense runs')
+    parser.add_argument('--sorties', action='store_true',
+                        help='plan each scene as sorties too, against a PyVRP reference')
+    parser.add_argument('--reference-s', type=float, default=60.0,
+                        help="PyVRP's time limit for the sorties' reference (s)")
+    parser.add_argument('--scenes', nargs='+', metavar='PX:N',
+                        help='scenes to plan instead of the built-in ones, e.g. 16384:2000')
     args = parser.parse_args(argv)
     print(f'machine: {platform.platform()}, {platform.processor() or platform.machine()}, '
-          f'{os.cpu_count()} cpus, python {platform.python_version()}')
+          f'{os.cpu_count()} cpus, python {platform.python_version()}, load '
+          f'{os.getloadavg()[0]:.1f}')
     t0 = time.perf_counter()
     planner.warm_up()
     print(f'warm-up: {(time.perf_counter() - t0) * 1e3:.0f} ms; closed tours, '
-          f'{CELL_PX:g} px cells, TSP budget {args.tsp_budget_s} s, sparse k = '
-          f'{args.neighbours} (dense either way up to {planner.DENSE_MAX_WORK:.0e} points x '
-          f'cells); times s, rss GiB (peak of the run\'s process), gap % against dense')
+          f'{CELL_PX:g} px cells, {MARGIN_M:g} m margin, TSP budget {args.tsp_budget_s} s, '
+          f'sparse k = {args.neighbours} (dense either way up to {planner.DENSE_MAX_WORK:.0e} '
+          f'points x cells); times s, rss GiB (peak of the run\'s process), gap % against '
+          f'dense (sorties: against PyVRP {args.reference_s:g} s), over: sorties over the limit')
     print(f'{"px":>5} {"N":>5} {"kind":>7} {"grid":>6} {"dist":>7} {"order":>7} {"refine":>7} '
-          f'{"total":>7} {"rss":>6} {"length_km":>9} {"gap%":>7} {"settled_M":>9} {"coll":>4}')
-    for size, n, dense in QUICK if args.quick else FULL:
+          f'{"total":>7} {"rss":>6} {"length_km":>9} {"gap%":>7} {"settled_M":>9} {"coll":>4} '
+          f'{"sorties":>7} {"over":>4}')
+    scenes = [(int(px), int(n), False) for px, n in (s.split(':') for s in args.scenes)] \
+        if args.scenes else QUICK if args.quick else FULL
+    for size, n, dense in scenes:
         ref = None
-        kinds = [('sparse', args.neighbours)]
+        kinds = [('sparse', args.neighbours, 0.0)]
         if dense and not args.no_dense:
-            kinds.insert(0, ('dense', None))
-        for kind, neighbours in kinds:
-            runs = [run_once(size, n, seed, neighbours, args.tsp_budget_s)
+            kinds.insert(0, ('dense', None, 0.0))
+        if args.sorties:
+            kinds.append(('sorties', args.neighbours, args.reference_s))
+        for kind, neighbours, reference_s in kinds:
+            runs = [run_once(size, n, seed, neighbours, args.tsp_budget_s, reference_s)
                     for seed in [size + n] * args.repeats]
             if kind == 'dense':
                 ref = statistics.median(r['length'] for r in runs)
-            print(_row(size, n, kind, runs, ref), flush=True)
+            print(_row(size, n, kind, runs, ref if kind != 'sorties' else None), flush=True)
         if not dense:
             cells = math.ceil(size / CELL_PX) ** 2
             print(f'{size:>5} {n:>5} {"dense":>7} skipped: one near-full-grid search per '

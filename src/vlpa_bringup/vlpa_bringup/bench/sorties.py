@@ -22,39 +22,21 @@ import time
 
 import numpy as np
 
-from vlpa_bringup.bench.area import lakes, make_grid, targets
-from vlpa_planning import planner, sorties, tsp
+from vlpa_bringup.bench.area import (ORBIT_M, check, flight_limit, home_of, lakes, make_grid,
+                                     pyvrp_plan, targets)
+from vlpa_planning import planner, sorties
 
-ORBIT_M = 30.0
 SCENES = ((2048, 300), (8192, 1000))
-SCALE = 10.0  # PyVRP's integer distances: decimetres
 
 
 def scene(size: int, n: int, seed: int):
     """(distances with home at 0, visit lengths) of one generated area."""
     rng = np.random.default_rng(seed)
     grid = make_grid(size, lakes(size, rng))
-    home = next(p for p in ((size * 0.1 + d, size * 0.1 + d) for d in range(0, size, 7))
-                if grid.is_free(*p))
+    home = home_of(grid)
     dist, _exact = planner.estimate_distances(planner.search_for(grid),
                                               [home] + targets(grid, home, n, rng))
     return dist, np.full(n, sorties.orbit_length(ORBIT_M, 1.0))
-
-
-def flight_limit(dist, visit) -> float:
-    tour = tsp.solve(dist, True, 'auto', 1.0)
-    alone = dist[0, 1:] + visit + dist[1:, 0]
-    return max((tour.cost + visit.sum()) / 5.0, 2.5 * float(alone.max()))
-
-
-def check(plan, n: int, dist, visit, limit: float) -> float:
-    """The plan's total length; AssertionError if a target is missed or twice, or a sortie
-    is over the limit."""
-    seen = sorted(t for part in plan for t in part)
-    assert seen == list(range(n)), 'each target once'
-    lengths = [sorties.sortie_length(dist, visit, part) for part in plan]
-    assert max(lengths) <= limit * (1 + 1e-9), f'a sortie of {max(lengths):.1f} > {limit:.1f}'
-    return float(sum(lengths))
 
 
 def ours(dist, visit, limit, budget_s):
@@ -66,29 +48,6 @@ def ours(dist, visit, limit, budget_s):
 
 def cut_tour(dist, visit, limit, budget_s):
     return sorties.plan_sorties(dist, limit, visit, budget_s, routing=False).sorties
-
-
-def pyvrp_plan(dist, visit, limit, seconds):
-    from pyvrp import Model
-    from pyvrp.stop import MaxRuntime
-    n = dist.shape[0] - 1
-    model = Model()
-    locations = [model.add_location(x=0, y=0) for _ in range(n + 1)]
-    model.add_depot(locations[0])
-    for location in locations[1:]:
-        model.add_client(location)
-    model.add_vehicle_type(num_available=n, max_distance=int(limit * SCALE))
-    into = np.concatenate([[0.0], visit])
-    edges = np.floor((dist + into[None, :]) * SCALE).astype(np.int64)
-    for i, a in enumerate(locations):
-        for j, b in enumerate(locations):
-            if i != j:
-                model.add_edge(a, b, distance=int(edges[i, j]))
-    result = model.solve(stop=MaxRuntime(seconds), seed=1, display=False)
-    if not result.is_feasible():
-        raise RuntimeError('PyVRP found no feasible plan')
-    # a route's activities: its depots and clients, a client's idx counting clients from 0
-    return tuple(tuple(a.idx for a in route if a.is_client()) for route in result.best.routes())
 
 
 def main(argv=None):
