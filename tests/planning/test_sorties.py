@@ -79,7 +79,7 @@ def test_bad_arguments():
     dist = _random(3, 6)
     assert sorties.plan_sorties(dist[:1, :1], 10.0).code == PlanningCode.NO_VIAPOINTS_GIVEN
     for args in ((dist[:, :2], 10.0), (dist, 0.0), (dist, 10.0, [1.0]),
-                 (dist, 10.0, [1.0, -1.0, 0.0])):
+                 (dist, 10.0, [1.0, -1.0, 0.0]), (dist, 10.0, None, 0.3, 'auto', -1.0)):
         with pytest.raises(PlanningError) as info:
             sorties.plan_sorties(*args)
         assert info.value.code == PlanningCode.INVALID_INPUT
@@ -106,3 +106,19 @@ def test_out_of_range_targets_are_counted_and_the_first_named():
     assert plan.code == PlanningCode.NO_VALID_PATH
     assert 'returns from target 0 (10000.0' in plan.message
     assert plan.message.endswith('and 5 more of 26') and 'target 25' not in plan.message
+
+
+def test_the_longer_plan_is_kept_as_the_alternative():
+    """PyVRP starts from the cut tour: the plan kept is never longer than the cut, and the other
+    covers every target too; without a routing budget there is only the cut tour."""
+    rng = np.random.default_rng(9)
+    dist = _matrix([(0.0, 0.0)] + [tuple(p) for p in rng.uniform(0, 4000, (120, 2))])
+    limit = 2.6 * float(dist[0].max())
+    plan = sorties.plan_sorties(dist, limit)
+    cut = sorties.plan_sorties(dist, limit, routing_budget_s=0.0)
+    assert cut.alternative == () and len(plan.alternative) > 1
+    assert sorted(t for part in plan.alternative for t in part) == list(range(120))
+    other = sum(sorties.sortie_length(dist, np.zeros(120), p) for p in plan.alternative)
+    assert plan.total_length <= other
+    assert plan.total_length <= cut.total_length
+    assert cut.sorties in (plan.sorties, plan.alternative)

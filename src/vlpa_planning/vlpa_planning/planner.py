@@ -298,14 +298,16 @@ def _starts(parts) -> tuple[int, ...]:
 def order_sorties(home_px, targets_px, grid: ObstacleGrid, limit: float, visit_lengths=None,
                   time_budget_s: float = 0.3, goal_tolerance: Optional[float] = None,
                   method: str = 'auto', smooth: bool = True,
-                  neighbours: Optional[int] = NEIGHBOURS) -> OrderResult:
+                  neighbours: Optional[int] = NEIGHBOURS,
+                  routing_budget_s: float = sorties.ROUTING_BUDGET_S) -> OrderResult:
     """The targets in closed flights from home, each at most `limit` long: its legs (path
     lengths as `order_targets` estimates them) plus its targets' `visit_lengths` (e.g.
-    `sorties.orbit_length`; default 0), by `sorties.plan_sorties`, with and without PyVRP.
-    Lower bounds on each plan's legs are replaced by path lengths; the shortest plan within the
-    limit on them is kept, and when none is the targets are split again (SPLIT_ROUNDS at most;
-    `refine_sorties` then cuts what is still over). A target
-    whose own round trip exceeds the limit is NO_VALID_PATH naming it and its lengths."""
+    `sorties.orbit_length`; default 0), by `sorties.plan_sorties`. Lower bounds on the legs of
+    its plan and of its alternative are replaced by path lengths; while its plan is over the
+    limit on them the targets are split again on them (SPLIT_ROUNDS at most), and the shortest
+    plan within the limit is kept (none: the last plan, and `refine_sorties` cuts what is
+    still over). A target whose own round trip
+    exceeds the limit is NO_VALID_PATH naming it and its lengths."""
     warnings: list = []
     try:
         search, stops, dist, exact = _ordering_distances(home_px, targets_px, grid,
@@ -318,31 +320,38 @@ def order_sorties(home_px, targets_px, grid: ObstacleGrid, limit: float, visit_l
         np.asarray(visit_lengths, np.float64)
     best = None  # the shortest plan whose flights, their legs searched, are within the limit
     for _ in range(SPLIT_ROUNDS):
-        # PyVRP's plan packs flights tight on lower bounds: the cut tour is tried beside it
-        for routing in (True, False) if len(pts) <= sorties.VRP_MAX_TARGETS else (False,):
-            plan = sorties.plan_sorties(dist, limit, visit, time_budget_s, method, routing)
-            if plan.code != PlanningCode.SUCCESS:
-                return OrderResult(plan.code, plan.message, targets_px=pts,
-                                   warnings=tuple(warnings))
-            for part in plan.sorties:
+        plan = sorties.plan_sorties(dist, limit, visit, time_budget_s, method, routing_budget_s)
+        if plan.code != PlanningCode.SUCCESS:
+            return OrderResult(plan.code, plan.message, targets_px=pts,
+                               warnings=tuple(warnings))
+        capped = plan.capped
+        # a tight plan on lower bounds may go over once searched: its alternative may not,
+        # and the next round plans on the searched legs
+        within = []
+        for parts in (plan.sorties, plan.alternative):
+            for part in parts:
                 _correct_legs(search, stops, dist, exact, _route_nodes(part, True), smooth)
             # corrections only lengthen lower bounds: a plan within the limit on its own
             # searched legs stays so
-            lengths = [sorties.sortie_length(dist, visit, p) for p in plan.sorties]
-            if max(lengths) <= limit and (best is None or sum(lengths) < best[0]):
-                best = (sum(lengths), plan)
-        if best is not None:
+            lengths = [sorties.sortie_length(dist, visit, p) for p in parts]
+            within.append(bool(parts) and max(lengths) <= limit)
+            if within[-1] and (best is None or sum(lengths) < best[0]):
+                best = (sum(lengths), parts, capped)
+        if within[0]:
             break
-    plan = plan if best is None else best[1]
-    if plan.capped:
-        warnings.append(f'sortie search cut by its wall-clock cap ({tsp.CAP_FACTOR:g} x the '
-                        f'{time_budget_s} s budget) before its counted work ended; the sorties '
-                        'may vary with machine load')
-    order = tuple(t for part in plan.sorties for t in part)
-    legs = tuple(float(dist[a, b]) for part in plan.sorties
+    parts, capped = (plan.sorties, capped) if best is None else best[1:]
+    if capped:
+        warnings.append(f'sortie search cut by its wall-clock cap ({tsp.CAP_FACTOR:g} x its '
+                        'budget) before its counted work ended; the sorties may vary with '
+                        'machine load')
+    order = tuple(t for part in parts for t in part)
+    legs = tuple(float(dist[a, b]) for part in parts
                  for a, b in zip(_route_nodes(part, True), _route_nodes(part, True)[1:]))
-    return OrderResult(PlanningCode.SUCCESS, plan.message, order, pts, legs, float(sum(legs)),
-                       tuple(warnings), 'sorties', False, _starts(plan.sorties))
+    lengths = [sorties.sortie_length(dist, visit, p) for p in parts]
+    return OrderResult(PlanningCode.SUCCESS,
+                       f'{len(pts)} targets in {len(parts)} sortie(s) of at most {limit:.1f}, '
+                       f'total {sum(lengths):.1f}', order, pts, legs, float(sum(legs)),
+                       tuple(warnings), 'sorties', False, _starts(parts))
 
 
 def plan_leg(grid: ObstacleGrid, start_px, goal_px, smooth: bool = True,

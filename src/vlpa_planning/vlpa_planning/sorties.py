@@ -3,17 +3,19 @@
 A sortie's length counts its legs as flown (the matrix entries: path lengths, home at index 0)
 and the work at each target it visits (`visit_lengths`, e.g. `orbit_length` of a fly-around).
 The closed tour through every target (`tsp.solve`) is the plan when it fits the limit: one
-flight. Else two plans are made and the shorter kept:
-- PyVRP's (pyvrp.org: iterated local search for vehicle routing), the distance-constrained VRP
-  with home as the depot, seeded and stopped by its iteration count, so the same input gives
-  the same plan (a wall-clock cap, tsp.CAP_FACTOR x the budget, is a safety net that says so:
-  `capped`);
+flight. Else two plans are made:
 - that tour cut into consecutive runs by Prins' split (`split_tour`: the shortest path over
   the tour order in the graph whose edge i -> j is the sortie home, t(i+1) .. t(j), home, kept
-  only when within the limit: the best cut of this order), which PyVRP beats by 3-25 % (`vlpa
-  bench sorties`).
-Past VRP_MAX_TARGETS targets only the cut tour is made. Each sortie is then ordered again on
-its own (the shorter of that and its order is kept, so the limit still holds).
+  only when within the limit: the best cut of this order), each sortie re-ordered;
+- PyVRP's (pyvrp.org: iterated local search for vehicle routing), the distance-constrained VRP
+  with home as the depot, started from the cut tour, seeded and stopped by its iteration count
+  (VRP_ITERATIONS_PER_S x the routing budget), so the same input gives the same plan (a
+  wall-clock cap, tsp.CAP_FACTOR x that budget, is a safety net that says so: `capped`), each
+  sortie re-ordered again.
+The shorter is the plan; the other is kept as its alternative for callers that measure legs
+again (`planner.order_sorties`). A sortie is re-ordered with its share of the TSP budget (at
+least MIN_SHARE of it), and the shorter of that and its order is kept, so the limit still
+holds.
 """
 
 import math
@@ -29,12 +31,12 @@ from vlpa_planning.errors import PlanningCode, PlanningError
 NAMED = 20  # targets an error names one by one
 DECIMETRES = 10.0  # PyVRP's integer distances
 UNREACHABLE_M = 1e9
-# PyVRP's iterations: about this many targets x iterations per second of budget here (2 cores)
-ITERATIONS_PER_S = 250_000
-MIN_ITERATIONS, MAX_ITERATIONS = 20, 5000
-# Past this many targets PyVRP's first iteration alone takes seconds (5 s at 5000 here) and its
-# plan at the budget is no better than the cut tour: the cut tour alone
-VRP_MAX_TARGETS = 2000
+# PyVRP's iterations per second of routing budget: about what this machine (2 cores) runs from
+# 300 to 2000 targets (1.5-2 ms each, started from the cut tour)
+VRP_ITERATIONS_PER_S = 500
+MIN_ITERATIONS = 20
+ROUTING_BUDGET_S = 3.0
+MIN_SHARE = 0.1  # of the TSP budget, for re-ordering one sortie
 CAP_SLACK_S = 1.0
 SEED = 1
 
@@ -50,6 +52,7 @@ class SortiePlan:
     lengths: tuple[float, ...] = ()
     total_length: float = 0.0
     capped: bool = False  # a wall-clock cap cut a search short: may vary with machine load
+    alternative: tuple[tuple[int, ...], ...] = ()  # the other plan made, longer (or ())
 
 
 def orbit_length(radius: float, turns: float) -> float:
@@ -91,14 +94,14 @@ def split_tour(dist: np.ndarray, visit: np.ndarray, tour, limit: float) -> list[
 
 
 def plan_sorties(dist, limit: float, visit_lengths=None, time_budget_s: float = 0.3,
-                 method: str = 'auto', routing: bool = True) -> SortiePlan:
+                 method: str = 'auto', routing_budget_s: float = ROUTING_BUDGET_S) -> SortiePlan:
     """Closed sorties from home (index 0 of the (N+1)x(N+1) symmetric matrix `dist`) covering
     every target once, each at most `limit` long. visit_lengths: per target (default 0).
     The closed tour through every target when it fits the limit (one flight); else the
-    shorter of PyVRP's plan (not made with routing False or past VRP_MAX_TARGETS targets)
-    and the split of that tour, each sortie re-ordered (module docstring). A target whose own
-    round trip (there, its visit, back) exceeds the limit fails the call with NO_VALID_PATH
-    naming it and that length; bad arguments raise PlanningError."""
+    shorter of the cut tour and PyVRP's plan from it (none with routing_budget_s 0), each
+    sortie re-ordered (module docstring). A target whose own round trip (there, its visit,
+    back) exceeds the limit fails the call with NO_VALID_PATH naming it and that length; bad
+    arguments raise PlanningError."""
     dist = np.asarray(dist, np.float64)
     n = dist.shape[0] - 1 if dist.ndim == 2 else -1
     if n < 0 or dist.shape != (n + 1, n + 1):
@@ -110,6 +113,9 @@ def plan_sorties(dist, limit: float, visit_lengths=None, time_budget_s: float = 
                             f'{n} targets need {n} finite non-negative visit lengths')
     if not limit > 0:
         raise PlanningError(PlanningCode.INVALID_INPUT, f'flight limit {limit} is not positive')
+    if not routing_budget_s >= 0:
+        raise PlanningError(PlanningCode.INVALID_INPUT,
+                            f'routing budget {routing_budget_s} s is negative')
     if n == 0:
         return SortiePlan(PlanningCode.NO_VIAPOINTS_GIVEN, 'no targets to visit')
     alone = dist[0, 1:] + visit + dist[1:, 0]
@@ -124,30 +130,43 @@ def plan_sorties(dist, limit: float, visit_lengths=None, time_budget_s: float = 
     tour = tsp.solve(dist, True, method, time_budget_s)
     capped = tour.capped
     if tour.cost + visit.sum() <= limit:
-        candidates = [[list(tour.order)]]
+        plans = [[list(tour.order)]]
     else:
-        routed = _vrp(dist, visit, limit, time_budget_s) if routing and n <= VRP_MAX_TARGETS \
-            else _Routed([], False)
-        capped |= routed.capped
-        candidates = [split_tour(dist, visit, tour.order, limit)] + \
-            ([routed.sorties] if routed.sorties else [])
-    best = None
-    for plan in candidates:
-        parts = []
-        for part in plan:
-            nodes = [0] + [t + 1 for t in part]
-            own = tsp.solve(dist[np.ix_(nodes, nodes)], True, method, time_budget_s)
-            capped |= own.capped
-            parts.append(min((list(part), [part[i] for i in own.order]),
-                             key=lambda p: sortie_length(dist, visit, p)))
-        lengths = [sortie_length(dist, visit, p) for p in parts]
-        if best is None or sum(lengths) < sum(best[1]):
-            best = (parts, lengths)
-    parts, lengths = best
+        cut, capped_cut = _reordered(dist, visit, split_tour(dist, visit, tour.order, limit),
+                                     time_budget_s, method)
+        plans, capped = [cut], capped or capped_cut
+        if routing_budget_s > 0:
+            routed = _vrp(dist, visit, limit, cut, routing_budget_s)
+            capped |= routed.capped
+            if routed.sorties:
+                again, capped_again = _reordered(dist, visit, routed.sorties, time_budget_s,
+                                                 method)
+                plans.append(again)
+                capped |= capped_again
+    totals = [sum(sortie_length(dist, visit, p) for p in plan) for plan in plans]
+    order = sorted(range(len(plans)), key=totals.__getitem__)
+    parts = plans[order[0]]
+    lengths = [sortie_length(dist, visit, p) for p in parts]
+    other = tuple(tuple(int(t) for t in p) for p in plans[order[1]]) if len(plans) > 1 else ()
     return SortiePlan(PlanningCode.SUCCESS,
                       f'{n} targets in {len(parts)} sortie(s) of at most {limit:.1f}, total '
                       f'{sum(lengths):.1f}', tuple(tuple(int(t) for t in p) for p in parts),
-                      tuple(lengths), float(sum(lengths)), capped)
+                      tuple(lengths), float(sum(lengths)), capped, other)
+
+
+def _reordered(dist, visit, plan, time_budget_s: float, method: str):
+    """(each sortie of `plan` in the shorter of its order and a TSP tour of it, capped): a
+    sortie gets its share of the TSP budget, at least MIN_SHARE of it."""
+    n = sum(len(part) for part in plan)
+    parts, capped = [], False
+    for part in plan:
+        nodes = [0] + [t + 1 for t in part]
+        share = max(MIN_SHARE, len(part) / n)
+        own = tsp.solve(dist[np.ix_(nodes, nodes)], True, method, time_budget_s * share)
+        capped |= own.capped
+        parts.append(min((list(part), [part[i] for i in own.order]),
+                         key=lambda p: sortie_length(dist, visit, p)))
+    return parts, capped
 
 
 @dataclass(frozen=True)
@@ -156,12 +175,12 @@ class _Routed:
     capped: bool
 
 
-def _vrp(dist: np.ndarray, visit: np.ndarray, limit: float, time_budget_s: float) -> _Routed:
-    """PyVRP's plan: the distance-constrained VRP with a vehicle per target, each target's
-    visit on the edges into it, in whole decimetres rounded up (so a plan within the limit in
-    decimetres is within it in metres), for ITERATIONS_PER_S x the budget / N iterations;
-    the wall clock stops it at tsp.CAP_FACTOR x the budget (capped). No sorties when it
-    finds no plan within the limit."""
+def _vrp(dist: np.ndarray, visit: np.ndarray, limit: float, start, budget_s: float) -> _Routed:
+    """PyVRP's plan from the sorties `start`: the distance-constrained VRP with a vehicle per
+    target, each target's visit on the edges into it, in whole decimetres rounded up (so a plan
+    within the limit in decimetres is within it in metres), for VRP_ITERATIONS_PER_S x the
+    budget iterations; the wall clock stops it at tsp.CAP_FACTOR x the budget (capped). No
+    sorties when it finds no plan within the limit."""
     n = dist.shape[0] - 1
     into = np.concatenate([[0.0], visit])
     edges = dist + into[None, :]
@@ -174,11 +193,12 @@ def _vrp(dist: np.ndarray, visit: np.ndarray, limit: float, time_budget_s: float
         vehicle_types=[pyvrp.VehicleType(num_available=n,
                                          max_distance=int(math.floor(limit * DECIMETRES)))],
         distance_matrices=[matrix], duration_matrices=[np.zeros_like(matrix)])
-    iterations = min(MAX_ITERATIONS,
-                     max(MIN_ITERATIONS, int(ITERATIONS_PER_S * time_budget_s / n)))
+    iterations = max(MIN_ITERATIONS, int(VRP_ITERATIONS_PER_S * budget_s))
     stop = MultipleCriteria([MaxIterations(iterations),
-                             MaxRuntime(tsp.CAP_FACTOR * time_budget_s + CAP_SLACK_S)])
-    result = pyvrp.solve(data, stop=stop, seed=SEED, display=False)
+                             MaxRuntime(tsp.CAP_FACTOR * budget_s + CAP_SLACK_S)])
+    # a route's visits are client numbers from 0, as the routes found report them (idx)
+    initial = pyvrp.Solution(data, [list(part) for part in start])
+    result = pyvrp.solve(data, stop=stop, seed=SEED, display=False, initial_solution=initial)
     capped = result.num_iterations < iterations
     if not result.best.is_feasible():
         return _Routed([], capped)

@@ -19,6 +19,7 @@ from vlpa_planning.conversions import (error, fill_route_geometry, flight_limit,
 from vlpa_planning.planner import order_sorties, order_targets, warm_up
 from vlpa_planning.ros_common import (LATCHED, PipelineSubscription, declare_grid_parameters,
                                       grid_of, spin, stage_error)
+from vlpa_planning.sorties import ROUTING_BUDGET_S
 
 
 class TspNode(Node):
@@ -37,6 +38,11 @@ class TspNode(Node):
         self.declare_parameter('time_budget_s', 0.3, ParameterDescriptor(
             description='Time the TSP solver may use beyond exact small cases, seconds',
             floating_point_range=[FloatingPointRange(from_value=0.001, to_value=60.0)]))
+        self.declare_parameter('routing_budget_s', ROUTING_BUDGET_S, ParameterDescriptor(
+            description='Work for splitting targets into sorties with PyVRP, in seconds of '
+                        'this machine (a counted number of iterations, so the same scene '
+                        'gives the same sorties; 0: the cut tour alone)',
+            floating_point_range=[FloatingPointRange(from_value=0.0, to_value=600.0)]))
         # the input before the outputs: a client that sees them and publishes is live input
         self._input = PipelineSubscription(self, Scene, 'scene', self._on_scene)
         self._pub = self.create_publisher(Route, 'route/ordered', LATCHED)
@@ -69,7 +75,8 @@ class TspNode(Node):
         if limit > 0:
             result = order_sorties(home_px, targets_px, grid_of(self, scene), limit,
                                    [visit_length(scene.options)] * len(targets_px),
-                                   time_budget_s=budget)
+                                   time_budget_s=budget,
+                                   routing_budget_s=self.get_parameter('routing_budget_s').value)
         else:
             result = order_targets(home_px, targets_px, grid_of(self, scene),
                                    closed=self._closed_objective(scene), time_budget_s=budget)

@@ -6,10 +6,11 @@ grid path lengths to each target's nearest neighbours, straight lengths elsewher
 target's visit a 30 m orbit (2 pi r). The flight limit is a fifth of the closed tour through
 every target (at least 2.5 times the farthest round trip), so a plan has about six sorties.
 
-- `vlpa`: `sorties.plan_sorties` at each budget given (the shorter of PyVRP's plan, stopped
-  by a counted number of iterations, and the cut tour; each sortie re-ordered);
-- `cut tour`: the planner before PyVRP: one closed tour cut by Prins' split
-  (`sorties.split_tour`), each sortie re-ordered, at the same budgets;
+- `vlpa`: `sorties.plan_sorties` at each routing budget given (the shorter of the cut tour
+  and PyVRP's plan started from it, stopped by a counted number of iterations; each sortie
+  re-ordered), the TSP budget --tsp-budget-s;
+- `cut tour`: one closed tour cut by Prins' split (`sorties.split_tour`), each sortie
+  re-ordered (routing budget 0);
 - `pyvrp`: PyVRP alone (the visits folded into the edges into each target, decimetres as
   integers), seed 1, for each time limit given; the longest is the gap column's reference.
 
@@ -39,22 +40,20 @@ def scene(size: int, n: int, seed: int):
     return dist, np.full(n, sorties.orbit_length(ORBIT_M, 1.0))
 
 
-def ours(dist, visit, limit, budget_s):
-    plan = sorties.plan_sorties(dist, limit, visit, budget_s)
+def ours(dist, visit, limit, tsp_budget_s, routing_budget_s):
+    plan = sorties.plan_sorties(dist, limit, visit, tsp_budget_s,
+                                routing_budget_s=routing_budget_s)
     if plan.code != planner.PlanningCode.SUCCESS:
         raise RuntimeError(plan.message)
     return plan.sorties
 
 
-def cut_tour(dist, visit, limit, budget_s):
-    return sorties.plan_sorties(dist, limit, visit, budget_s, routing=False).sorties
-
-
 def main(argv=None):
     parser = argparse.ArgumentParser(prog='vlpa bench sorties',
                                      description=__doc__.split('\n')[0])
-    parser.add_argument('--budgets', type=float, nargs='+', default=[0.3, 1.0],
-                        help='our TSP budgets, s')
+    parser.add_argument('--routing-budgets', type=float, nargs='+', default=[1.0, 3.0, 10.0],
+                        help='our routing budgets, s (0: the cut tour)')
+    parser.add_argument('--tsp-budget-s', type=float, default=0.3, help='our TSP budget, s')
     parser.add_argument('--pyvrp', type=float, nargs='+', default=[1.0, 10.0, 60.0],
                         help="PyVRP's time limits, s (the last is the reference)")
     parser.add_argument('--quick', action='store_true', help='the 2048 px scene only')
@@ -70,15 +69,16 @@ def main(argv=None):
         dist, visit = scene(size, n, args.seed + size + n)
         limit = flight_limit(dist, visit)
         rows = []
-        for name, solve, budgets in (('vlpa', ours, args.budgets),
-                                     ('cut tour', cut_tour, args.budgets),
-                                     ('pyvrp', pyvrp_plan, limits)):
-            for budget in budgets:
-                started = time.perf_counter()
-                plan = solve(dist, visit, limit, budget)
-                took = time.perf_counter() - started
-                rows.append((f'{name} {budget:g} s', took, len(plan),
-                             check(plan, n, dist, visit, limit)))
+        runs = [('cut tour', lambda: ours(dist, visit, limit, args.tsp_budget_s, 0.0))]
+        runs += [(f'vlpa {budget:g} s', lambda budget=budget: ours(
+            dist, visit, limit, args.tsp_budget_s, budget)) for budget in args.routing_budgets]
+        runs += [(f'pyvrp {seconds:g} s', lambda seconds=seconds: pyvrp_plan(
+            dist, visit, limit, seconds)) for seconds in limits]
+        for name, solve in runs:
+            started = time.perf_counter()
+            plan = solve()
+            took = time.perf_counter() - started
+            rows.append((name, took, len(plan), check(plan, n, dist, visit, limit)))
         reference = rows[-1][3]
         for solver, took, count, total in rows:
             print(f'| {size} | {n} | {limit / 1000:.2f} | {solver} | {took:.2f} | {count} | '
