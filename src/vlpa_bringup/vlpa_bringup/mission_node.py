@@ -8,7 +8,8 @@ Also serves `mission/replan` (ReplanMission.srv) for a mission in flight: it kee
 refined routes, the bridge's `mission/progress` and `vehicle/fix`, plans the targets left from
 the vehicle (vlpa_bringup.replanning), publishes the new route on `route/refined` for the bridge
 to write, and uploads it through `mission/upload` with the row to continue from, unless
-`replan_confirm` leaves that to the operator.
+`replan_confirm` leaves that to the operator. With `replan_on_scene`, a new Scene of the mission
+flown re-plans it the same way, with what the scene changes (vlpa_bringup.replanning).
 """
 import math
 import os
@@ -25,7 +26,7 @@ from rclpy.action.server import ServerGoalHandle
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, qos_profile_sensor_data
-from rcl_interfaces.msg import IntegerRange, ParameterDescriptor
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from vlpa_bridge.errors import BridgeError
 from vlpa_bridge.output_roots import default_roots, resolve_output_dir
 from sensor_msgs.msg import NavSatFix
@@ -40,11 +41,12 @@ from vlpa_planning.ros_common import (LATCHED, declare_grid_parameters, declare_
                                       spin)
 
 from vlpa_bringup.home_source import Home, HomeError, resolve_home
-from vlpa_bringup.replanning import CONTINUE_ROW, replan, vehicle_position
+from vlpa_bringup.replanning import CONTINUE_ROW, replan, scene_change, vehicle_position
 from vlpa_bringup.report import write_route_picture, write_summary
 
 
-# Each running goal holds one executor thread while it waits; the rest serve the subscriptions.
+# Each running goal holds one executor thread while it waits, and so do a mission/replan and a
+# re-plan on a scene; the rest serve the subscriptions.
 MAX_MISSIONS = 6
 _KEEP_ROUTES = 32  # refined routes kept for mission/replan
 _CANCELED_IN_QUEUE = 'canceled while queued'
@@ -103,6 +105,17 @@ class MissionNode(Node):
         self.declare_parameter('replan_wait_s', 5.0, ParameterDescriptor(
             description='mission/replan waits this long at most to hear the mission/progress '
                         'and vehicle/fix its caller saw (the request\'s stamps), seconds'))
+        self.declare_parameter('replan_on_scene', False, ParameterDescriptor(
+            description='true: a Scene of the mission flown (or one it was re-planned from), '
+                        'stamped after its route, re-plans it as mission/replan does with its '
+                        'new obstacles, gone targets dropped and new targets added (uploaded, '
+                        'or only written with replan_confirm); false: such a scene is only '
+                        'logged with what it changes'))
+        self.declare_parameter('replan_scene_match_m', 25.0, ParameterDescriptor(
+            description='A scene\'s target within this of a route target of its label is that '
+                        'target, metres: more than perception\'s scatter and the planner\'s '
+                        'moves of targets out of obstacles (two grid cell diagonals)',
+            floating_point_range=[FloatingPointRange(from_value=0.0, to_value=1000.0)]))
         declare_grid_parameters(self)  # mission/replan plans on the planners' grid
         declare_orbit_parameter(self)
         warm_up()
@@ -141,6 +154,11 @@ class MissionNode(Node):
             qos_profile_sensor_data, callback_group=in_order)
         self.create_service(ReplanMission, 'mission/replan', self._on_replan,
                             callback_group=self._group)
+        self._scene_after: dict[str, int] = {}  # first mission id -> newest scene taken, ns
+        self._replaced = ''  # the mission a re-plan replaced on the vehicle last
+        # One scene at a time, in their order; its re-plan holds this group, not the others.
+        self.create_subscription(Scene, 'scene', self._on_scene, LATCHED,
+                                 callback_group=MutuallyExclusiveCallbackGroup())
         self._vehicle_home = self._fix = None  # the latest of each, for home_source
         self.create_subscription(HomePosition, 'vehicle/home',
                                  lambda msg: setattr(self, '_vehicle_home', msg), LATCHED,
@@ -226,6 +244,10 @@ class MissionNode(Node):
     def _on_answer(self, key: str, msg) -> None:
         if key == 'refined' and msg.error.code == ErrorCode.SUCCESS:
             self._remember_route(msg)
+        if key == 'scene' and msg.mission_id in self._flown_missions():
+            # No goal runs it: a mission/active after it makes the stages skip it at once, so
+            # that the tsp node does not plan it from home after its grace (inflight).
+            self._publish_active()
         if key == 'status' and msg.state not in (MissionStatus.STATE_FILES_WRITTEN,
                                                  MissionStatus.STATE_FAILED):
             return
@@ -462,26 +484,98 @@ class MissionNode(Node):
         if not self._replanning.acquire(blocking=False):
             response.error = error(ErrorCode.NOT_READY, 'another re-plan is running; try again')
             return response
+        try:
+            return self._replan_logged(request, response)
+        finally:
+            self._replanning.release()
+
+    def _replan_logged(self, request, response, change=None, why: str = ''):
+        """Re-plan (_replanning held) and log what came of it."""
         started = time.monotonic()
         try:
-            self._replan(request, response)
+            self._replan(request, response, change)
         except Exception as exc:  # a bug must answer with a code, never kill the service
             self.get_logger().error(f'mission/replan: {traceback.format_exc()}')
             response.error = error(ErrorCode.UNKNOWN,
                                    f're-planning failed: {type(exc).__name__}: {exc}')
-        finally:
-            self._replanning.release()
         took = time.monotonic() - started
         if response.error.code == ErrorCode.SUCCESS:
-            self.get_logger().info(f'mission {request.mission_id}: re-planned as '
+            self.get_logger().info(f'mission {request.mission_id}: re-planned{why} as '
                                    f'{response.new_mission_id} in {took:.3f} s: '
                                    f'{response.error.message}')
         else:
-            self.get_logger().warning(f'mission {request.mission_id}: re-plan '
+            self.get_logger().warning(f'mission {request.mission_id}: re-plan{why} '
                                       f'{response.error.name}: {response.error.message}')
         return response
 
-    def _replan(self, request, response) -> None:
+    def _flown_missions(self) -> list[str]:
+        """The mission the bridge reports progress of and those it was re-planned from, newest
+        first, as far as routes are kept; empty when none is flown."""
+        progress = self._progress
+        mission_id, lineage = progress.mission_id if progress is not None else '', []
+        with self._cond:
+            while mission_id in self._routes and mission_id not in lineage:
+                lineage.append(mission_id)
+                mission_id = self._routes[mission_id].replanned_from
+        return lineage
+
+    def _on_scene(self, scene: Scene) -> None:
+        if scene.mission_id not in self._flown_missions():
+            return  # the pipeline's scenes, other missions'
+        while not self._replanning.acquire(timeout=0.1):
+            if self._stopping:
+                return
+        try:
+            self._take_scene(scene)
+        except Exception:  # a bug must never stop the node
+            self.get_logger().error(f'scene of {scene.mission_id}: {traceback.format_exc()}')
+        finally:
+            self._replanning.release()
+
+    def _take_scene(self, scene: Scene) -> None:
+        """A scene of the mission flown (or of one it was re-planned from) stamped after the
+        first one's route and the scenes taken before: re-plan the mission flown with what the
+        scene changes (replan_on_scene), as mission/replan would; _replanning held."""
+        deadline = time.monotonic() + self.get_parameter('replan_wait_s').value
+        with self._heard:  # a mission just re-planned onto the vehicle is the one flown
+            while self._progress.mission_id == self._replaced and not self._stopping and \
+                    time.monotonic() < deadline:
+                self._heard.wait(0.1)
+            if self._progress.mission_id != self._replaced:
+                self._replaced = ''
+        lineage = self._flown_missions()
+        if scene.mission_id not in lineage:
+            return
+        with self._cond:
+            route, first = self._routes[lineage[0]], lineage[-1]
+            after = self._scene_after.get(first, _ns(self._routes[first].header.stamp))
+        news = f'mission {route.mission_id}: a scene of {scene.mission_id}'
+        stamp = _ns(scene.header.stamp)
+        if stamp <= after:
+            self.get_logger().info(f'{news} stamped {stamp / 1e9:.3f}, not after its route or '
+                                   f'the scene taken before ({after / 1e9:.3f}): not re-planned')
+            return
+        self._scene_after[first] = stamp
+        if scene.error.code != ErrorCode.SUCCESS:
+            self.get_logger().warning(f'{news} failed ({scene.error.name}: '
+                                      f'{scene.error.message}): not re-planned')
+            return
+        change = scene_change(scene, route, self._progress.targets_done,
+                              self.get_parameter('replan_scene_match_m').value)
+        said = change.describe(len(route.targets))
+        if not change:
+            log = self.get_logger().warning if change.outside else self.get_logger().info
+            log(f'{news}: {said}: nothing to re-plan')
+        elif not self.get_parameter('replan_on_scene').value:
+            self.get_logger().warning(f'{news}: {said}; not re-planned (replan_on_scene is '
+                                      'false: set it, or call mission/replan)')
+        else:
+            self.get_logger().info(f'{news}: {said}: re-planning')
+            self._replan_logged(ReplanMission.Request(mission_id=route.mission_id,
+                                                      drop_targets=change.dropped),
+                                ReplanMission.Response(), change, ' on the new scene')
+
+    def _replan(self, request, response, change=None) -> None:
         lacking = self._await_caller(request)
         if lacking:
             response.error = error(ErrorCode.NOT_READY, f'{lacking} within '
@@ -518,7 +612,7 @@ class MissionNode(Node):
                      position, uuid.uuid4().hex[:12], self.get_clock().now().to_msg(),
                      get('cell_size_px').value, get('safety_margin_m').value,
                      get('obstacle_radius_px').value, get('min_orbit_radius_m').value,
-                     progress.next_target, progress.distance_flown_m)
+                     progress.next_target, progress.distance_flown_m, change)
         response.route = new
         if new.error.code != ErrorCode.SUCCESS:
             response.error = new.error
@@ -536,6 +630,8 @@ class MissionNode(Node):
             return
         uploaded = self._upload_route(new, 1, CONTINUE_ROW)
         response.uploaded = uploaded.code == ErrorCode.SUCCESS
+        if response.uploaded:
+            self._replaced = route.mission_id
         response.error = uploaded if not response.uploaded else \
             error(ErrorCode.SUCCESS, f'{new.error.message}; {uploaded.message}')
 
@@ -623,7 +719,7 @@ def _stage_message(key: str, answer) -> str:
 
 
 def main(args=None):
-    spin(MissionNode, args, threads=MAX_MISSIONS + 2)
+    spin(MissionNode, args, threads=MAX_MISSIONS + 3)
 
 
 if __name__ == '__main__':
