@@ -207,13 +207,12 @@ def scene_change(scene: Scene, route: Route, done, match_m: float) -> SceneChang
             change.added.append(pointed_object(target.label, x, y, georef, target.score))
         else:
             change.outside.append(_where(target))
-    known = [(o.label, _outline_m(o, georef, frame)) for o in route.obstacles]
-    tree = cKDTree(np.array([outline[0] for _, outline in known])) if known else None
+    tree = cKDTree(_points_m(route.obstacles, frame)) if route.obstacles else None
     for obstacle in scene.obstacles:
         outline = _outline_m(obstacle, scene_georef, frame)
         near = tree.query_ball_point(outline[0], SAME_OBSTACLE_M) if tree is not None else []
-        if not any(known[j][0] == obstacle.label and _same_outline(known[j][1], outline)
-                   for j in near):
+        if not any(route.obstacles[j].label == obstacle.label and _same_outline(
+                _outline_m(route.obstacles[j], georef, frame), outline) for j in near):
             x, y = georef.latlon_to_pixel(obstacle.latitude, obstacle.longitude)
             region = [georef.latlon_to_pixel(*scene_georef.pixel_to_latlon(p.x, p.y))
                       for p in obstacle.region.points]
