@@ -13,6 +13,7 @@ import time
 
 import pytest
 import rclpy
+from builtin_interfaces.msg import Time
 from rcl_interfaces.msg import ParameterType, ParameterValue
 from vlpa_interfaces.msg import MissionStatus, Route, Scene
 from vlpa_planning.conversions import error, pointed_object
@@ -49,12 +50,13 @@ class SceneFlight(Flight):
         self.set_parameter('replan_on_scene', ParameterValue(
             type=ParameterType.PARAMETER_BOOL, bool_value=value))
 
-    def publish_scene(self, mission_id: str, targets_px, obstacles=()) -> None:
+    def publish_scene(self, mission_id: str, targets_px, obstacles=(), stamp=None) -> None:
+        """A scene of `mission_id`, stamped now unless `stamp` says otherwise."""
         route = make_route(mission_id)
         scene = Scene(mission_id=mission_id, georef=route.georef, home=route.home,
                       targets=[pointed_object('building', x, y, GEOREF) for x, y in targets_px],
                       obstacles=list(obstacles), options=route.options, error=error())
-        scene.header.stamp = self.node.get_clock().now().to_msg()
+        scene.header.stamp = self.node.get_clock().now().to_msg() if stamp is None else stamp
         scene.header.frame_id = 'map'
         self.scene_pub.publish(scene)
 
@@ -125,10 +127,14 @@ def test_a_scene_with_an_obstacle_ahead_re_plans_the_flight_around_it(flight):
                     'progress of the new mission')
     never_ordered(flight, survey)
 
-    # the new mission has the crane: the same scene once more is nothing to re-plan
+    # the new mission has the crane: the same scene once more is nothing to re-plan, and an
+    # older scene (a latched one, replayed) is not taken at all, whatever it says
     flight.publish_scene(survey, TARGETS_PX, [crane()])
     flight.logged('mission', f'mission {new.mission_id}: a scene of {survey}: nothing new: '
                              'nothing to re-plan')
+    flight.publish_scene(survey, TARGETS_PX[:2], stamp=Time(sec=1))
+    flight.logged('mission', f'mission {new.mission_id}: a scene of {survey} stamped 1.000, '
+                             'not after')
     assert missions_taken(flight.vehicle) == before + 1
 
 

@@ -563,14 +563,14 @@ class MissionNode(Node):
         change = scene_change(scene, route, self._progress.targets_done,
                               self.get_parameter('replan_scene_match_m').value)
         said = change.describe(len(route.targets))
+        log = self.get_logger().warning if change.outside else self.get_logger().info
         if not change:
-            log = self.get_logger().warning if change.outside else self.get_logger().info
             log(f'{news}: {said}: nothing to re-plan')
         elif not self.get_parameter('replan_on_scene').value:
             self.get_logger().warning(f'{news}: {said}; not re-planned (replan_on_scene is '
                                       'false: set it, or call mission/replan)')
         else:
-            self.get_logger().info(f'{news}: {said}: re-planning')
+            log(f'{news}: {said}: re-planning')
             self._replan_logged(ReplanMission.Request(mission_id=route.mission_id,
                                                       drop_targets=change.dropped),
                                 ReplanMission.Response(), change, ' on the new scene')
