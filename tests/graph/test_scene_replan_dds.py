@@ -163,3 +163,20 @@ def test_a_scene_is_only_logged_without_replan_on_scene_and_only_written_with_co
     flight.logged('mission', f're-planned on the new scene as {new.mission_id}')
     assert missions_taken(flight.vehicle) == before, 'nothing goes to the vehicle unasked'
     assert flight.progress[-1].mission_id == survey
+
+
+def test_a_new_target_inside_the_new_obstacle_does_not_keep_the_vehicle_from_avoiding_it(flight):
+    survey = mission_name('scene_buried')
+    flight.fly(survey)
+    flight.on_scene(True)
+    before = missions_taken(flight.vehicle)
+    buried = crane()   # its centre: 15 px deep, past the planner's two cell diagonals
+    flight.publish_scene(survey, TARGETS_PX + [(buried.x, buried.y)], [buried])
+    flight.logged('mission', f'mission {survey}: re-plan on the new scene GOAL_OCCUPIED')
+    flight.logged('mission', 're-planning once more without its new targets')
+    new = flight.replanned(survey)
+    assert sorted(new.order) == [1, 2, 3] and len(new.targets) == len(TARGETS_PX)
+    taken = new_mission_event(flight.vehicle, before)
+    assert taken['result'] == 'SUCCESS'
+    crossing = [line for line in flown_lines(taken['items']) if crosses(*line, WALL_PX)]
+    assert not crossing, crossing

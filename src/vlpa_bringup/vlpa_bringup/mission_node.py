@@ -18,7 +18,7 @@ import time
 import traceback
 import uuid
 from collections import OrderedDict, deque
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import rclpy
 from rclpy.action import ActionServer, CancelResponse
@@ -571,9 +571,17 @@ class MissionNode(Node):
                                       'false: set it, or call mission/replan)')
         else:
             log(f'{news}: {said}: re-planning')
-            self._replan_logged(ReplanMission.Request(mission_id=route.mission_id,
-                                                      drop_targets=change.dropped),
-                                ReplanMission.Response(), change, ' on the new scene')
+            request = ReplanMission.Request(mission_id=route.mission_id,
+                                            drop_targets=change.dropped)
+            response = self._replan_logged(request, ReplanMission.Response(), change,
+                                           ' on the new scene')
+            if change.added and response.error.code in (ErrorCode.GOAL_OCCUPIED,
+                                                        ErrorCode.NO_VALID_PATH):
+                # its obstacles matter more than its new targets
+                self.get_logger().warning(f'{news}: re-planning once more without its new '
+                                          'targets, which are not visited')
+                self._replan_logged(request, ReplanMission.Response(),
+                                    replace(change, added=[]), ' on the new scene')
 
     def _replan(self, request, response, change=None) -> None:
         lacking = self._await_caller(request)
