@@ -3,7 +3,8 @@ node in their own processes, the MAVSDK vehicle in another (the graph of test_re
 the tsp node, which reads every scene). A scene with an obstacle across the path ahead,
 published while the vehicle flies, re-plans the targets left onto the vehicle around it; the
 same scene again changes nothing. Without replan_on_scene a scene is only logged, and with
-replan_confirm its re-plan is only written. The tsp node never plans such a scene from home.
+replan_confirm its re-plan is only written. A new target buried in the new obstacle does not
+keep the vehicle from flying around it. The tsp node never plans such a scene from home.
 
 One graph and vehicle for the module; each test flies a mission of its own from the start."""
 import math
