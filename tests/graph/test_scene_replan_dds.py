@@ -42,8 +42,10 @@ class SceneFlight(Flight):
         self.routes, self.ordered = [], []
         self.node.create_subscription(Route, 'route/refined', self.routes.append, LATCHED)
         self.node.create_subscription(Route, 'route/ordered', self.ordered.append, LATCHED)
-        # the mission node's two subscriptions and the tsp node's: a scene published then is
-        # live to all of them
+
+    def wait_for_tsp(self) -> None:
+        """Until the mission node's two subscriptions and the tsp node's take scenes: one
+        published then is live to all of them."""
         self.wait_for(lambda: self.node.count_subscribers('scene') == 3,
                       'the tsp node on scene', 90.0)
 
@@ -75,6 +77,7 @@ def flight(tmp_path_factory):
     rclpy.init()
     flight = SceneFlight(tmp_path_factory.mktemp('scene_replan'))
     try:
+        flight.wait_for_tsp()
         yield flight
     finally:
         flight.close()
