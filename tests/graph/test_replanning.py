@@ -1,6 +1,7 @@
 """The mission node's re-planning between messages and the planner (vlpa_bringup.replanning),
 without a graph: what the new Route carries, and the codes of what cannot be re-planned."""
 import math
+import re
 
 import pytest
 from builtin_interfaces.msg import Time
@@ -89,12 +90,27 @@ def test_targets_left_out_before_stay_out_and_an_open_mission_ends_at_its_last_t
     (dict(obstacles=[GeoObstacle(latitudes=[42.88, 42.881], longitudes=[-85.42, -85.421])]),
      ErrorCode.INVALID_INPUT, 'new obstacle 0 (obstacle): 2 vertices'),
     (dict(obstacles=[circle(TARGETS_PX[2], 80.0)]), ErrorCode.GOAL_OCCUPIED, '[2]'),
-    (dict(at=(600.0, 100.0)), ErrorCode.OUTSIDE_MAP, 'the vehicle'),
+    (dict(at=(30000.0, 30000.0)), ErrorCode.OUTSIDE_MAP, 'more than 16000000'),
     (dict(drop=[4]), ErrorCode.INVALID_INPUT, '[4]')])
 def test_what_cannot_be_re_planned_says_why(change, code, words):
     new = run(route(), **change)
     assert new.error.code == code and words in new.error.message, new.error.message
     assert not new.order
+
+
+def test_a_vehicle_off_the_tile_flies_in_from_where_it_is():
+    """The grid reaches the vehicle 120 px (about 160 m) east of the tile; the new mission
+    starts there, and the note says the leg crosses ground the image does not show."""
+    new = run(route(), done=[0, 1], at=(632.0, 380.0))
+    assert new.error.code == ErrorCode.SUCCESS, new.error.message
+    [note] = [w for w in new.warnings if 'off the image' in w]
+    metres = float(re.match(r'the vehicle is (\d+) m off the image', note).group(1))
+    assert metres == pytest.approx(120 * GEOREF.metres_per_pixel()[0], abs=1.0)
+    assert 'extended' in note
+    home = (new.home.latitude, new.home.longitude)
+    start = path_to_latlon(new.path, home)[0]
+    assert start == pytest.approx(GEOREF.pixel_to_latlon(632.0, 380.0), abs=1e-9)
+    assert sorted(new.order) == [2, 3]
 
 
 def test_of_several_sorties_the_one_flown_is_re_planned_and_the_others_stay():

@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 from scipy.ndimage import distance_transform_edt
 
+from vlpa_planning.errors import PlanningCode, PlanningError
 from vlpa_planning.grid import ObstacleGrid
 
 
@@ -79,3 +80,28 @@ def test_margin_on_exact_pixel_distances():
     assert not grid.occupied[12, 13]   # sqrt(13) > 3
     assert grid.occupied.sum() == sum(1 for r in range(-3, 4) for c in range(-3, 4)
                                       if r * r + c * c <= 9)
+
+
+@pytest.mark.parametrize('cell_px', [5.0, 3.3])
+def test_a_grid_reaching_points_off_the_tile_keeps_the_tile_in_place(cell_px):
+    tile = ObstacleGrid.from_obstacles(101, 77, cell_px, discs=[(30.0, 40.0, 9.0)],
+                                       polygons=[[(90, 0), (101, 0), (101, 77)]])
+    assert tile.reaching([(50.0, 50.0)]) == (tile, (0.0, 0.0))
+    wide, (dx, dy) = tile.reaching([(-40.0, 30.0), (130.0, 90.0)], pad_cells=2)
+    assert dx > 40.0 and dy == 0.0
+    for x, y in ((-40.0, 30.0), (130.0, 90.0)):
+        assert wide.is_free(x + dx, y + dy)
+    left, top = round(dx / cell_px), round(dy / cell_px)
+    np.testing.assert_array_equal(
+        wide.occupied[top:top + tile.n_rows, left:left + tile.n_cols], tile.occupied)
+    assert wide.occupied.sum() == tile.occupied.sum(), 'the ground around the tile is free'
+    for x, y in ((30.0, 40.0), (100.0, 70.0), (0.5, 0.5)):   # the same cell either way
+        assert wide.is_free(x + dx, y + dy) == tile.is_free(x, y)
+    assert wide.step_lengths() == tile.step_lengths()
+
+
+def test_a_grid_too_large_to_reach_a_point_is_outside_map():
+    tile = ObstacleGrid.from_obstacles(100, 100, 5.0)
+    with pytest.raises(PlanningError) as caught:
+        tile.reaching([(5000.0, 5000.0)], max_cells=10_000)
+    assert caught.value.code == PlanningCode.OUTSIDE_MAP and '10000' in caught.value.message

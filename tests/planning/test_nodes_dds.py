@@ -164,7 +164,11 @@ def _route(node, topic, mission_id) -> Route:
 
 
 def _enu(px) -> tuple[float, float]:
-    return LocalFrame(*GEOREF.pixel_to_latlon(*HOME)).to_enu(*GEOREF.pixel_to_latlon(*px))
+    return _enu_from(HOME, px)
+
+
+def _enu_from(home_px, px) -> tuple[float, float]:
+    return LocalFrame(*GEOREF.pixel_to_latlon(*home_px)).to_enu(*GEOREF.pixel_to_latlon(*px))
 
 
 def _blocked_cells(grid: OccupancyGrid) -> np.ndarray:
@@ -450,3 +454,32 @@ def test_open_tour_returning_home_flies_a_planned_return_leg_clear_of_the_lake(
     assert flown[-1] == pytest.approx(home, abs=1e-3), 'the mission lands at home'
     for a, b in zip(flown, flown[1:]):
         assert not _crosses(lake, a, b), f'flown segment {a} -> {b} crosses the lake'
+
+
+def test_a_home_off_the_tile_is_flown_from_with_the_grid_reaching_it(nodes):
+    """Home 120 px (about 176 m) west of the tile: the grid reaches it, a warning says the
+    legs there cross ground the image does not show, and the route still avoids the block."""
+    node, scene_pub, _procs, _logs = nodes
+    off = (-120.0, 250.0)
+    scene_pub.publish(_scene('off_tile', TARGETS, [BLOCK], home=off))
+    refined = _route(node, 'route/refined', 'off_tile')
+    assert refined.error.code == ErrorCode.SUCCESS, refined.error.message
+    [note] = [w for w in refined.warnings if 'off the image' in w]
+    assert note.startswith('home is 17') and 'extended' in note
+    grids = _Inbox(node, OccupancyGrid, 'grid')
+    try:
+        grid = grids.wait_for(lambda m: m.header.stamp == refined.header.stamp, 'its grid')
+    finally:
+        grids.close()
+    origin, res = grid.info.origin.position, grid.info.resolution
+    assert origin.x < 0.0 < origin.x + grid.info.width * res, 'the grid holds home'
+    pts = _xy(refined.path.poses)
+    assert pts[0] == pytest.approx((0.0, 0.0), abs=1e-6) and \
+        pts[-1] == pytest.approx((0.0, 0.0), abs=1e-6)
+    blocked = _blocked_cells(grid)
+    assert blocked.any()
+    for a, b in zip(pts, pts[1:]):
+        assert not _hits(grid, blocked, a, b), f'path segment {a} -> {b} crosses an obstacle'
+    for k, i in enumerate(refined.order):
+        assert pts[refined.target_pose_index[k]] == pytest.approx(_enu_from(off, TARGETS[i]),
+                                                                  abs=1e-3)

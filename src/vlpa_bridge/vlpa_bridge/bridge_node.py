@@ -243,8 +243,10 @@ class BridgeNode(Node):
             min_altitude_m=self.get_parameter('min_altitude_m').value,
             max_altitude_m=self.get_parameter('max_altitude_m').value,
             max_items=self.get_parameter('max_items').value)
-        g = route.georef
-        fence = geofence_from_bounds(g.nw_lat, g.nw_lon, g.se_lat, g.se_lon,
+        g, lat, lon = route.georef, route.home.latitude, route.home.longitude
+        # the tile's bounds, and home where it lies off the tile (the planner extends to it)
+        fence = geofence_from_bounds(max(g.nw_lat, lat), min(g.nw_lon, lon), min(g.se_lat, lat),
+                                     max(g.se_lon, lon),
                                      self.get_parameter('fence_margin_m').value)
         obstacles = self._obstacles(route)
         missions = []

@@ -322,7 +322,8 @@ def validate_mission(mission: Mission, *, min_altitude_m: float = 10.0,
 
 def geofence_from_bounds(nw_lat: float, nw_lon: float, se_lat: float, se_lon: float,
                          margin_m: float = 0.0) -> Geofence:
-    """An inclusion fence on the tile bounds, `margin_m` outside them: NW, NE, SE, SW."""
+    """An inclusion fence on these bounds (the tile's, home's included), `margin_m` outside
+    them: NW, NE, SE, SW."""
     check_latlon(nw_lat, nw_lon, 'fence north-west corner')
     check_latlon(se_lat, se_lon, 'fence south-east corner')
     if not (nw_lat > se_lat and se_lon > nw_lon):

@@ -45,6 +45,9 @@
   ros__parameters:
     tour: auto   # ordering objective; a mission returning home always gets its return leg
     time_budget_s: 0.3
+    # Sorties (a flight limit): PyVRP's counted work, in seconds of a 2-core machine; 0: the
+    # cut tour alone.
+    routing_budget_s: 3.0
 
 /**/astar:
   ros__parameters:
@@ -81,3 +84,7 @@
     replan_confirm: false   # true: mission/replan writes the new mission, the operator uploads
     replan_fix_max_age_s: 3.0
     replan_wait_s: 5.0   # longest wait to hear the progress and fix a re-plan's caller saw
+    # A new Scene of the mission flown: re-plan it as mission/replan does (false: only logged;
+    # anything on the network can publish a scene). Targets within this many metres match.
+    replan_on_scene: false
+    replan_scene_match_m: 25.0

@@ -14,8 +14,8 @@ from scipy.spatial import cKDTree
 from sensor_msgs.msg import NavSatFix, NavSatStatus
 from vlpa_interfaces.msg import ErrorCode, PointedObject, Route, Scene
 from vlpa_planning.conversions import (MIN_ORBIT_RADIUS_M, error, fill_route_geometry,
-                                       georef_from_msg, obstacle_grid, pointed_object,
-                                       region_of, route_from, sortie_ranges)
+                                       georef_from_msg, obstacle_grid, planning_frame,
+                                       pointed_object, region_of, route_from, sortie_ranges)
 from vlpa_planning.errors import PlanningCode, PlanningError
 from vlpa_planning.geo import LocalFrame
 from vlpa_planning.geo_obstacles import contains, outline_latlon
@@ -116,24 +116,29 @@ def _replan(route, new, done, drop, obstacles, position, cell_px, margin_m,
                                 f'the vehicle at ({position[0]:.6f}, {position[1]:.6f}) is '
                                 f'inside {name}: no route leads out of it')
         new.obstacles.append(obstacle)
-    grid = obstacle_grid(new, cell_px, margin_m, obstacle_radius_px)
     home_px = georef.latlon_to_pixel(route.home.latitude, route.home.longitude)
+    frame = planning_frame(obstacle_grid(new, cell_px, margin_m, obstacle_radius_px),
+                           {'home': home_px, 'the vehicle': vehicle_px})
+    if frame.note:
+        new.warnings.append(frame.note)
     # targets an earlier re-plan left out (done, dropped) stay out
     skip = set(range(len(route.targets))) - set(route.order) | set(done) | set(drop) | others
-    result = replan_route(vehicle_px, home_px, [(t.x, t.y) for t in new.targets], grid,
+    vehicle_on_grid, home_on_grid = frame.on_grid([vehicle_px, home_px])
+    result = replan_route(vehicle_on_grid, home_on_grid,
+                          frame.on_grid([(t.x, t.y) for t in new.targets]), frame.grid,
                           route.closed, sorted(skip))
     new.warnings.extend(result.warnings)
     new.error = error(result.code, result.message)
     if result.code != ErrorCode.SUCCESS:
         return
     new.order = [int(i) for i in result.order]
-    for i, planned in zip(new.order, result.targets_px):
+    for i, planned in zip(new.order, frame.on_tile(result.targets_px)):
         target = new.targets[i]
         if (target.x, target.y) != tuple(planned):
             target.x, target.y = (float(v) for v in planned)
             target.latitude, target.longitude = georef.pixel_to_latlon(*planned)
-    fit_route_orbits(new, grid, result.targets_px, min_orbit_radius_m)
-    fill_route_geometry(new, result.legs, georef)
+    fit_route_orbits(new, frame.grid, result.targets_px, min_orbit_radius_m)
+    fill_route_geometry(new, [frame.on_tile(leg) for leg in result.legs], georef)
     dropped = sorted(set(drop) - set(done))
     added = list(range(len(route.targets), len(new.targets)))
     new.warnings.append(f're-planned from mission {route.mission_id} at the vehicle '

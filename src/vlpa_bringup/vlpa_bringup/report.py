@@ -135,10 +135,16 @@ def draw_route(tile_bgr: np.ndarray, scene, ordered, refined) -> np.ndarray:
             target = refined.targets[index]
             cv2.circle(img, _pt(target.x, target.y, scale),
                        int(round(radius_m / metres_per_px * scale)), _TARGET, 1, cv2.LINE_AA)
-    hx, hy = georef.latlon_to_pixel(*home)
-    hx, hy = _pt(hx, hy, scale)
+    tx, ty = georef.latlon_to_pixel(*home)
+    ex, ey = min(max(tx, 0.0), georef.width_px), min(max(ty, 0.0), georef.height_px)
+    hx, hy = _pt(ex, ey, scale)
+    # home off the tile: drawn on its edge where the legs leave it, with how far it is
+    hx, hy = min(max(hx, 12), img.shape[1] - 13), min(max(hy, 12), img.shape[0] - 13)
     cv2.circle(img, (hx, hy), 12, _HOME, -1, cv2.LINE_AA)
     _label(img, 'H', (hx - 7, hy + 7), 0.6)
+    off_m = math.hypot((tx - ex) * mx, (ty - ey) * my)
+    if off_m > 0:
+        _label(img, f'home {off_m:.0f} m off', (min(hx + 16, img.shape[1] - 150), hy + 6), 0.5)
     for rank, index in enumerate(refined.order, start=1):
         target = refined.targets[index]
         centre = _pt(target.x, target.y, scale)

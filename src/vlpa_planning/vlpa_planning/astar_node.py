@@ -21,8 +21,8 @@ from vlpa_interfaces.msg import ErrorCode, Route
 
 from vlpa_planning.conversions import (MAP_FRAME, error, fill_route_geometry, flight_limit,
                                        georef_from_msg, path_from_pixels, path_to_pixels,
-                                       pixel_path_length_m, route_from, sortie_path,
-                                       visit_length)
+                                       pixel_path_length_m, planning_frame, route_from,
+                                       sortie_path, visit_length)
 from vlpa_planning.errors import PlanningError
 from vlpa_planning.markers import route_markers
 from vlpa_planning.orbits import fit_route_orbits
@@ -55,7 +55,7 @@ class AstarNode(Node):
         self.declare_parameter('smooth', True, ParameterDescriptor(
             description='Shorten A* paths by line of sight (any-angle), collision-free'))
         declare_orbit_parameter(self)
-        self._latest = None  # (route, grid, georef) of the last refined mission, for plan_path
+        self._latest = None  # (route, planning frame, georef) of the last mission, for plan_path
         # the input before the outputs: a client that sees them and publishes is live input
         self._input = PipelineSubscription(self, Route, 'route/ordered', self._on_ordered)
         self._route_pub = self.create_publisher(Route, 'route/refined', LATCHED)
@@ -75,27 +75,30 @@ class AstarNode(Node):
         planned = None
         try:
             georef = georef_from_msg(ordered.georef)
-            grid = grid_of(self, ordered)
             home_px = georef.latlon_to_pixel(ordered.home.latitude, ordered.home.longitude)
-            stops = [(ordered.targets[i].x, ordered.targets[i].y) for i in ordered.order]
+            frame = planning_frame(grid_of(self, ordered), {'home': home_px})
+            grid, (home_on_grid,) = frame.grid, frame.on_grid([home_px])
+            stops = frame.on_grid([(ordered.targets[i].x, ordered.targets[i].y)
+                                   for i in ordered.order])
             smooth = self.get_parameter('smooth').value
             limit = flight_limit(ordered.options)
             if limit > 0:
                 result = refine_sorties(
-                    home_px, stops, list(ordered.sortie_starts) or [0], grid, limit,
+                    home_on_grid, stops, list(ordered.sortie_starts) or [0], grid, limit,
                     [visit_length(ordered.options)] * len(stops),
-                    lambda points: pixel_path_length_m(points, georef), smooth,
+                    lambda points: pixel_path_length_m(frame.on_tile(points), georef), smooth,
                     target_ids=ordered.order)
             else:
-                result = refine_route(home_px, stops, grid, closed=ordered.closed, smooth=smooth,
-                                      target_ids=ordered.order)
+                result = refine_route(home_on_grid, stops, grid, closed=ordered.closed,
+                                      smooth=smooth, target_ids=ordered.order)
             route.warnings.extend(result.warnings)
             route.error = error(result.code, result.message)
             if result.code == ErrorCode.SUCCESS:
                 fit_route_orbits(route, grid, result.targets_px,
                                  self.get_parameter('min_orbit_radius_m').value)
-                fill_route_geometry(route, result.legs, georef, result.sortie_starts)
-                planned = (grid, georef, home_px)
+                fill_route_geometry(route, [frame.on_tile(leg) for leg in result.legs], georef,
+                                    result.sortie_starts)
+                planned = (frame, georef, home_on_grid)
         except Exception as exc:  # every failure becomes the route's code, none kills the node
             route.error = stage_error(self, ordered.mission_id, 'refinement', exc)
         route.planning_time_s = time.perf_counter() - started
@@ -109,11 +112,11 @@ class AstarNode(Node):
                 self.get_logger().warning(f'mission {route.mission_id}: {route.error.name}: '
                                           f'{route.error.message}')
             return
-        grid, georef, home_px = planned
-        self._latest = (route, grid, georef)
+        frame, georef, home_on_grid = planned
+        self._latest = (route, frame, georef)
         first = Path(header=route.path.header, poses=sortie_path(route, 0)[0])
         self._path_pub.publish(first)
-        self._grid_pub.publish(occupancy_msg(grid, home_px, route.header.stamp))
+        self._grid_pub.publish(occupancy_msg(frame.grid, home_on_grid, route.header.stamp))
         self._markers_pub.publish(route_markers(route, georef,
                                                 self.get_parameter('obstacle_radius_px').value,
                                                 route.header.stamp))
@@ -134,17 +137,17 @@ class AstarNode(Node):
             self.get_logger().warning(f'plan_path: start and goal must be in "{MAP_FRAME}", '
                                       f'got {sorted(frames)} (no tf here to transform them)')
             return response
-        route, grid, georef = self._latest
+        route, frame, georef = self._latest
         home = (route.home.latitude, route.home.longitude)
         try:
             ends = Path(poses=[request.start, request.goal])
-            (sx, sy), (gx, gy) = path_to_pixels(ends, georef, home)
-            leg = plan_leg(grid, (sx, sy), (gx, gy), smooth=self.get_parameter('smooth').value,
+            start, goal = frame.on_grid(path_to_pixels(ends, georef, home))
+            leg = plan_leg(frame.grid, start, goal, smooth=self.get_parameter('smooth').value,
                            goal_tolerance=request.tolerance if request.tolerance > 0 else None)
             if leg.code != ErrorCode.SUCCESS:
                 self.get_logger().warning(f'plan_path: {leg.code.name}: {leg.message}')
                 return response
-            response.plan = path_from_pixels(leg.points, georef, home,
+            response.plan = path_from_pixels(frame.on_tile(leg.points), georef, home,
                                              request.start.pose.position.z,
                                              self.get_clock().now().to_msg())
         except (PlanningError, ValueError, OverflowError) as exc:

@@ -3,6 +3,7 @@
 Shared by every node of the graph, so the tile, home and `map` frame mean the same everywhere.
 """
 import math
+from dataclasses import dataclass
 
 from geometry_msgs.msg import Point32, Polygon, PoseStamped
 from nav_msgs.msg import Path
@@ -16,6 +17,9 @@ from vlpa_planning.grid import ObstacleGrid
 from vlpa_planning.sorties import orbit_length
 
 MAP_FRAME = 'map'
+# A grid extended to reach a home off the image holds at most this many cells (16 MB, and about
+# 10x that in search arrays): 30 km of ground at 7.5 m cells
+REACH_MAX_CELLS = 16_000_000
 
 
 def georef_from_msg(msg: GeoReferenceMsg) -> AnyGeoReference:
@@ -173,6 +177,45 @@ def obstacle_grid(msg, cell_px: float, margin_m: float, obstacle_radius_px: floa
     return ObstacleGrid.from_obstacles(
         georef.width_px, georef.height_px, cell_px=cell_px, discs=discs, polygons=polygons,
         margin_m=margin_m, metres_per_px=georef.metres_per_pixel())
+
+
+@dataclass(frozen=True)
+class PlanningFrame:
+    """The grid the planners work on and how its pixels relate to the tile's: a tile point
+    (x, y) is (x + dx, y + dy) on the grid. `note` says when the grid reaches past the image."""
+
+    grid: ObstacleGrid
+    dx: float = 0.0
+    dy: float = 0.0
+    note: str = ''
+
+    def on_grid(self, points) -> list[tuple[float, float]]:
+        return [(float(x) + self.dx, float(y) + self.dy) for x, y in points]
+
+    def on_tile(self, points) -> list[tuple[float, float]]:
+        return [(float(x) - self.dx, float(y) - self.dy) for x, y in points]
+
+
+def planning_frame(grid: ObstacleGrid, places: dict) -> PlanningFrame:
+    """The tile's grid, extended to every named place off the image ({'home': (x, y)} in tile
+    pixels): the ground around the tile is free there, as the image does not show it, and the
+    note names each place and how far off it is. OUTSIDE_MAP past REACH_MAX_CELLS."""
+    off = {name: p for name, p in places.items()   # not finite: the planner's INVALID_INPUT
+           if all(math.isfinite(v) for v in p) and not grid.in_map(*p)}
+    if not off:
+        return PlanningFrame(grid)
+    far = []
+    for name, (x, y) in off.items():
+        edge = (min(max(x, 0.0), grid.width_px), min(max(y, 0.0), grid.height_px))
+        far.append(f'{name} is {grid.ground_distance((x, y), edge):.0f} m off the image')
+    try:
+        wide, (dx, dy) = grid.reaching(list(off.values()), max_cells=REACH_MAX_CELLS)
+    except PlanningError as exc:
+        raise PlanningError(PlanningCode.OUTSIDE_MAP, f'{"; ".join(far)}: {exc.message}') \
+            from exc
+    return PlanningFrame(wide, dx, dy, f'{"; ".join(far)}: the planning grid is extended to '
+                         'it, and the legs there are planned over ground the image does not '
+                         'show, as free')
 
 
 def pixel_path_length_m(points_px, georef: AnyGeoReference) -> float:

@@ -138,6 +138,29 @@ class ObstacleGrid:
                          cells)
         return cls(cells, float(cell_px), width_px, height_px, (mx, my))
 
+    def reaching(self, points, pad_cells: int = 4,
+                 max_cells: int = 0) -> tuple['ObstacleGrid', tuple[float, float]]:
+        """(grid, (dx, dy)): a grid whose frame holds every pixel point at least `pad_cells`
+        cells inside, this one pasted at whole cells, the ground around it free; a point
+        (x, y) here is (x + dx, y + dy) there. This grid and (0, 0) when every point is on it.
+        OUTSIDE_MAP when the grid would pass `max_cells` (0: no bound)."""
+        pts = np.asarray(points, np.float64).reshape(-1, 2)
+        if all(self.in_map(x, y) for x, y in pts):
+            return self, (0.0, 0.0)
+        cp = self.cell_px
+        left = max(0, math.ceil(-pts[:, 0].min() / cp) + pad_cells)
+        top = max(0, math.ceil(-pts[:, 1].min() / cp) + pad_cells)
+        right = max(0, math.ceil((pts[:, 0].max() - self.width_px) / cp) + pad_cells)
+        bottom = max(0, math.ceil((pts[:, 1].max() - self.height_px) / cp) + pad_cells)
+        rows, cols = self.n_rows + top + bottom, self.n_cols + left + right
+        if max_cells and rows * cols > max_cells:
+            raise PlanningError(PlanningCode.OUTSIDE_MAP, f'a grid reaching {pts.tolist()} '
+                                f'would hold {rows * cols} cells, more than {max_cells}')
+        occupied = np.zeros((rows, cols), bool)
+        occupied[top:top + self.n_rows, left:left + self.n_cols] = self.occupied
+        return ObstacleGrid(occupied, cp, _span_px(cols, cp), _span_px(rows, cp),
+                            self.metres_per_px), (left * cp, top * cp)
+
     @property
     def n_rows(self) -> int:
         return self.occupied.shape[0]
@@ -250,6 +273,15 @@ class ObstacleGrid:
         data = np.where(self.occupied[rr, cc], OCCUPIED, FREE).astype(np.int8)
         data[~inside] = UNKNOWN
         return OccupancyGridData(res, width, height, west, south, data.reshape(-1))
+
+
+def _span_px(cells: int, cell_px: float) -> int:
+    """The most whole pixels that `cells` cells of `cell_px` span (the last cell may be partial,
+    never empty)."""
+    span = int(math.floor(cells * cell_px))
+    while math.ceil(span / cell_px) > cells:
+        span -= 1
+    return span
 
 
 def _window(centres: np.ndarray, lo: float, hi: float) -> slice:

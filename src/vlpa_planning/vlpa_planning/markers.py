@@ -4,8 +4,8 @@ Namespaces: `targets` (a sphere per visited target, in its sortie's colour, and 
 number above it), `sorties` (each flight's path, home to home, in its own colour: the `path`
 topic carries only the first), `orbits` (the fly-around circle of each target), `obstacles`
 (each obstacle's outline, or a circle of the point radius where only a point is known),
-`fence` (the tile bounds, which the .plan's geofence also uses) and `home`. The first marker
-deletes every earlier one, so RViz shows one mission at a time.
+`fence` (the tile bounds, home's included, which the .plan's geofence also uses) and `home`.
+The first marker deletes every earlier one, so RViz shows one mission at a time.
 """
 import math
 
@@ -81,8 +81,10 @@ def route_markers(route: Route, georef: AnyGeoReference, obstacle_radius_px: flo
             radius_m = obstacle_radius_px * m_per_px[0]
             points = _circle(centre.x, centre.y, 0.0, radius_m)
         add('obstacles', Marker.LINE_STRIP, _OBSTACLE, points=points).scale.x = 0.3 * size
-    w, h = georef.width_px, georef.height_px
-    corners = [(0, 0), (w, 0), (w, h), (0, h), (0, 0)]
+    hx, hy = georef.latlon_to_pixel(route.home.latitude, route.home.longitude)
+    x0, y0 = min(0.0, hx), min(0.0, hy)   # home off the tile: the bridge's fence reaches it
+    x1, y1 = max(float(georef.width_px), hx), max(float(georef.height_px), hy)
+    corners = [(x0, y0), (x1, y0), (x1, y1), (x0, y1), (x0, y0)]
     add('fence', Marker.LINE_STRIP, _FENCE,
         points=[enu(x, y, height) for x, y in corners]).scale.x = 0.3 * size
     add('home', Marker.CUBE, _HOME)

@@ -15,7 +15,7 @@ from vlpa_interfaces.msg import ErrorCode, Route, Scene
 from vlpa_interfaces.srv import OrderWaypoints
 
 from vlpa_planning.conversions import (error, fill_route_geometry, flight_limit, georef_from_msg,
-                                       returns_home, route_from, visit_length)
+                                       planning_frame, returns_home, route_from, visit_length)
 from vlpa_planning.planner import order_sorties, order_targets, warm_up
 from vlpa_planning.ros_common import (LATCHED, PipelineSubscription, declare_grid_parameters,
                                       grid_of, spin, stage_error)
@@ -72,26 +72,31 @@ class TspNode(Node):
         home_px = georef.latlon_to_pixel(scene.home.latitude, scene.home.longitude)
         targets_px = [(t.x, t.y) for t in scene.targets]
         budget = self.get_parameter('time_budget_s').value
+        frame = planning_frame(grid_of(self, scene), {'home': home_px})
+        if frame.note:
+            route.warnings.append(frame.note)
+        (home_on_grid,) = frame.on_grid([home_px])
         if limit > 0:
-            result = order_sorties(home_px, targets_px, grid_of(self, scene), limit,
+            result = order_sorties(home_on_grid, frame.on_grid(targets_px), frame.grid, limit,
                                    [visit_length(scene.options)] * len(targets_px),
                                    time_budget_s=budget,
                                    routing_budget_s=self.get_parameter('routing_budget_s').value)
         else:
-            result = order_targets(home_px, targets_px, grid_of(self, scene),
+            result = order_targets(home_on_grid, frame.on_grid(targets_px), frame.grid,
                                    closed=self._closed_objective(scene), time_budget_s=budget)
         route.warnings.extend(result.warnings)
         route.error = error(result.code, result.message)
         if result.code != ErrorCode.SUCCESS:
             return
         route.order = [int(i) for i in result.order]
-        for target, planned in zip(route.targets, result.targets_px):
+        for target, planned in zip(route.targets, frame.on_tile(result.targets_px)):
             if (target.x, target.y) != tuple(planned):
                 target.x, target.y = (float(v) for v in planned)
                 target.latitude, target.longitude = georef.pixel_to_latlon(*planned)
         legs = []
         for part in _parts(route.order, result.sortie_starts):
-            stops = [home_px] + [result.targets_px[i] for i in part] + [home_px] * route.closed
+            stops = [home_px] + [(route.targets[i].x, route.targets[i].y) for i in part] + \
+                [home_px] * route.closed
             legs.extend(zip(stops, stops[1:]))
         fill_route_geometry(route, legs, georef, result.sortie_starts)
 
