@@ -16,6 +16,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/MissionOptions.msg"
   "msg/MissionRequest.msg"
   "msg/Scene.msg"
+  "msg/PlanningGrid.msg"
   "msg/Route.msg"
   "msg/MissionStatus.msg"
   "msg/MissionProgress.msg"

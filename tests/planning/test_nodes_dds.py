@@ -4,6 +4,7 @@ Scene in (latched) -> route/ordered, route/refined, path and grid out (latched, 
 joiners); failures arrive as routes with their code and the nodes keep serving; nav_msgs/GetPlan
 `plan_path` answers from this process.
 """
+import copy
 import math
 import os
 import signal
@@ -34,7 +35,8 @@ from vlpa_interfaces.srv import OrderWaypoints  # noqa: E402
 from vlpa_bridge.builder import MissionOptions as BuildOptions, build_mission  # noqa: E402
 from vlpa_bridge.mission import MAV_CMD_NAV_LAND  # noqa: E402
 from vlpa_perception.synthetic import make_tile  # noqa: E402
-from vlpa_planning.conversions import georef_to_msg, path_to_latlon  # noqa: E402
+from vlpa_planning.conversions import (frame_from_msg, georef_to_msg, obstacle_grid,  # noqa: E402
+                                       path_to_latlon, path_to_pixels)
 from vlpa_planning.geo import GeoReference, LocalFrame  # noqa: E402
 from vlpa_planning.planner import warm_up  # noqa: E402
 from vlpa_planning.ros_common import LATCHED  # noqa: E402
@@ -483,3 +485,47 @@ def test_a_home_off_the_tile_is_flown_from_with_the_grid_reaching_it(nodes):
     for k, i in enumerate(refined.order):
         assert pts[refined.target_pose_index[k]] == pytest.approx(_enu_from(off, TARGETS[i]),
                                                                   abs=1e-3)
+
+
+def _near(points_px, centre, radius) -> bool:
+    """Whether the polyline passes within `radius` px of `centre` (fine sampling)."""
+    for a, b in zip(points_px, points_px[1:]):
+        for t in np.linspace(0.0, 1.0, 200):
+            if math.dist((a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1])), centre) < radius:
+                return True
+    return False
+
+
+def test_the_astar_node_refines_on_the_grid_the_ordered_route_carries(nodes):
+    """route/ordered carries the tsp node's grid, cell for cell. A wall added to the carried
+    grid only (no obstacle of the route has it) is flown around, so the astar node plans on
+    it; carried with other grid parameters than its own, it is ignored and the leg is straight."""
+    node, scene_pub, _procs, _logs = nodes
+    scene = _scene('carried', TARGETS, [BLOCK])
+    scene_pub.publish(scene)
+    ordered = _route(node, 'route/ordered', 'carried')
+    assert ordered.error.code == ErrorCode.SUCCESS, ordered.error.message
+    built = obstacle_grid(scene, 5.0, 5.0, 28.0)   # the nodes' defaults
+    carried = frame_from_msg(ordered.grid, GEOREF.metres_per_pixel())
+    assert (carried.dx, carried.dy) == (0.0, 0.0)
+    np.testing.assert_array_equal(carried.grid.occupied, built.occupied)
+
+    a, b = (TARGETS[i] for i in ordered.order[:2])
+    wall = ((a[0] + b[0]) / 2.0, (a[1] + b[1]) / 2.0)
+    rows, cols = np.mgrid[:built.n_rows, :built.n_cols]
+    walled = built.occupied | (np.hypot((cols + 0.5) * 5.0 - wall[0],
+                                        (rows + 0.5) * 5.0 - wall[1]) < 15.0)
+    home = (ordered.home.latitude, ordered.home.longitude)
+    for mission_id, margin, avoided in (('carried_wall', 5.0, True),
+                                        ('carried_other', 7.0, False)):
+        msg = copy.deepcopy(ordered)
+        msg.mission_id = mission_id
+        msg.grid.occupied = np.packbits(walled, axis=None).tobytes()
+        msg.grid.safety_margin_m = margin
+        ordered_pub = node.create_publisher(Route, 'route/ordered', LATCHED)
+        ordered_pub.publish(msg)
+        refined = _route(node, 'route/refined', mission_id)
+        node.destroy_publisher(ordered_pub)
+        assert refined.error.code == ErrorCode.SUCCESS, refined.error.message
+        path_px = path_to_pixels(refined.path, GEOREF, home)
+        assert _near(path_px, wall, 10.0) != avoided, (mission_id, avoided)

@@ -8,6 +8,7 @@ sensor_msgs/NavSatFix home   # altitude AMSL, NaN when unknown (as the scene's)
 PointedObject[] targets      # the scene's targets, in the scene's order (positions may have been
                              # moved out of obstacles: see warnings)
 PointedObject[] obstacles    # the scene's obstacles, so later stages can rebuild the grid
+PlanningGrid grid            # route/ordered: the grid it was ordered on (empty elsewhere)
 uint32[] order               # visiting order: indices into targets
 bool closed                  # true: the route returns home
 nav_msgs/Path path           # the flown path in "map" (ENU metres, origin at home), home first

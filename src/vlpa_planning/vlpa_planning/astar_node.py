@@ -3,7 +3,8 @@ for one flight), `grid` and `markers` (RViz; all latched), and `plan_path`
 (nav_msgs/srv/GetPlan) for one leg on the latest mission's grid.
 
 Every leg of the ordered route is replaced by an 8-connected A* path, shortened by line of sight,
-on the obstacle grid (vlpa_planning.planner). A leg that cannot be planned fails the route with
+on the obstacle grid (vlpa_planning.planner): the one the ordered route carries, when its
+parameters are this node's, else one built here. A leg that cannot be planned fails the route with
 NO_VALID_PATH naming the target: no leg is ever dropped. When the mission orbits its targets
 (options.fly_around), an orbit whose circle would cross an obstacle is flown smaller, or the
 target is flown over (route.orbit_radii_m), and a warning names it. With a flight limit
@@ -21,14 +22,14 @@ from vlpa_interfaces.msg import ErrorCode, Route
 
 from vlpa_planning.conversions import (MAP_FRAME, error, fill_route_geometry, flight_limit,
                                        georef_from_msg, path_from_pixels, path_to_pixels,
-                                       pixel_path_length_m, planning_frame, route_from,
-                                       sortie_path, visit_length)
+                                       pixel_path_length_m, route_from, sortie_path,
+                                       visit_length)
 from vlpa_planning.errors import PlanningError
 from vlpa_planning.markers import route_markers
 from vlpa_planning.orbits import fit_route_orbits
 from vlpa_planning.planner import plan_leg, refine_route, refine_sorties, warm_up
 from vlpa_planning.ros_common import (LATCHED, PipelineSubscription, declare_grid_parameters,
-                                      declare_orbit_parameter, grid_of, spin, stage_error)
+                                      declare_orbit_parameter, frame_of, spin, stage_error)
 
 
 def occupancy_msg(grid, home_px, stamp) -> OccupancyGrid:
@@ -76,7 +77,7 @@ class AstarNode(Node):
         try:
             georef = georef_from_msg(ordered.georef)
             home_px = georef.latlon_to_pixel(ordered.home.latitude, ordered.home.longitude)
-            frame = planning_frame(grid_of(self, ordered), {'home': home_px})
+            frame = frame_of(self, ordered, {'home': home_px})
             grid, (home_on_grid,) = frame.grid, frame.on_grid([home_px])
             stops = frame.on_grid([(ordered.targets[i].x, ordered.targets[i].y)
                                    for i in ordered.order])

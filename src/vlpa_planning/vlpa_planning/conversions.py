@@ -5,10 +5,12 @@ Shared by every node of the graph, so the tile, home and `map` frame mean the sa
 import math
 from dataclasses import dataclass
 
+import numpy as np
+
 from geometry_msgs.msg import Point32, Polygon, PoseStamped
 from nav_msgs.msg import Path
 from vlpa_interfaces.msg import (ErrorCode, GeoReference as GeoReferenceMsg, MissionOptions,
-                                 PointedObject, Route)
+                                 PlanningGrid, PointedObject, Route)
 
 from vlpa_planning.errors import PlanningCode, PlanningError
 from vlpa_planning.geo import (AffineGeoReference, AnyGeoReference, GeoReference, LocalFrame,
@@ -216,6 +218,31 @@ def planning_frame(grid: ObstacleGrid, places: dict) -> PlanningFrame:
     return PlanningFrame(wide, dx, dy, f'{"; ".join(far)}: the planning grid is extended to '
                          'it, and the legs there are planned over ground the image does not '
                          'show, as free')
+
+
+def grid_to_msg(frame: PlanningFrame, safety_margin_m: float,
+                obstacle_radius_px: float) -> PlanningGrid:
+    """The frame's grid as a message, with the parameters it was built with."""
+    grid = frame.grid
+    return PlanningGrid(cell_px=grid.cell_px, safety_margin_m=float(safety_margin_m),
+                        obstacle_radius_px=float(obstacle_radius_px), width_px=grid.width_px,
+                        height_px=grid.height_px, offset_x_px=frame.dx, offset_y_px=frame.dy,
+                        rows=grid.n_rows, cols=grid.n_cols,
+                        occupied=np.packbits(grid.occupied, axis=None).tobytes())
+
+
+def frame_from_msg(msg: PlanningGrid, metres_per_px, note: str = '') -> PlanningFrame:
+    """The PlanningFrame a PlanningGrid carries (metres_per_px: its georef's); INVALID_INPUT
+    when its cells do not fit its sizes."""
+    cells = int(msg.rows) * int(msg.cols)
+    packed = np.frombuffer(bytes(msg.occupied), np.uint8)
+    if cells == 0 or packed.size != (cells + 7) // 8:
+        raise PlanningError(PlanningCode.INVALID_INPUT, f'planning grid of {msg.rows} x '
+                            f'{msg.cols} cells carries {packed.size} bytes')
+    occupied = np.unpackbits(packed, count=cells).reshape(msg.rows, msg.cols).astype(bool)
+    grid = ObstacleGrid(occupied, float(msg.cell_px), int(msg.width_px), int(msg.height_px),
+                        tuple(float(v) for v in metres_per_px))
+    return PlanningFrame(grid, float(msg.offset_x_px), float(msg.offset_y_px), note)
 
 
 def pixel_path_length_m(points_px, georef: AnyGeoReference) -> float:

@@ -14,9 +14,11 @@ from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
-from vlpa_interfaces.msg import ActiveMissions, ErrorCode
+from vlpa_interfaces.msg import ActiveMissions, ErrorCode, PlanningGrid
 
-from vlpa_planning.conversions import MIN_ORBIT_RADIUS_M, error, obstacle_grid
+from vlpa_planning.conversions import (MIN_ORBIT_RADIUS_M, PlanningFrame, error,
+                                       frame_from_msg, georef_from_msg, grid_to_msg,
+                                       obstacle_grid, planning_frame)
 from vlpa_planning.errors import PlanningError
 from vlpa_planning.inflight import RUN, InFlightGate
 
@@ -176,11 +178,27 @@ def declare_orbit_parameter(node: Node) -> None:
         floating_point_range=[FloatingPointRange(from_value=0.5, to_value=1000.0)]))
 
 
-def grid_of(node: Node, msg):
-    """The ObstacleGrid of a Scene or Route under the node's grid parameters."""
+def frame_of(node: Node, msg, places: dict) -> PlanningFrame:
+    """The planning frame of a Scene or Route under the node's grid parameters, reaching
+    `places` (conversions.planning_frame): the grid a route carries (route/ordered: the tsp
+    node's) when it was built with the same parameters and reaches them, else one built here."""
     get = node.get_parameter
-    return obstacle_grid(msg, get('cell_size_px').value, get('safety_margin_m').value,
-                         get('obstacle_radius_px').value)
+    cell, margin, radius = (get(name).value for name in
+                            ('cell_size_px', 'safety_margin_m', 'obstacle_radius_px'))
+    carried = getattr(msg, 'grid', None)
+    if carried is not None and carried.rows and \
+            (carried.cell_px, carried.safety_margin_m, carried.obstacle_radius_px) == \
+            (cell, margin, radius):
+        frame = frame_from_msg(carried, georef_from_msg(msg.georef).metres_per_pixel())
+        if all(frame.grid.in_map(*p) for p in frame.on_grid(places.values())):
+            return frame
+    return planning_frame(obstacle_grid(msg, cell, margin, radius), places)
+
+
+def frame_msg(node: Node, frame: PlanningFrame) -> PlanningGrid:
+    """The frame's grid as a message, with the node's grid parameters."""
+    get = node.get_parameter
+    return grid_to_msg(frame, get('safety_margin_m').value, get('obstacle_radius_px').value)
 
 
 def stage_error(node: Node, mission_id: str, stage: str, exc: Exception) -> ErrorCode:

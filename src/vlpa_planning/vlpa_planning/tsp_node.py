@@ -1,7 +1,8 @@
 """The TSP node: `scene` -> `route/ordered` (latched), plus the `order_waypoints` service.
 
 Orders the scene's targets from home on obstacle-aware distances (vlpa_planning.planner); the
-ordered route's legs are straight, the A* node refines them. A mission that returns home gets
+ordered route's legs are straight, the A* node refines them on the obstacle grid the route
+carries (`grid`), so a mission's grid is built once. A mission that returns home gets
 the return leg (the route is closed) whatever the `tour` parameter, which only chooses the
 ordering objective; `tour: closed` also closes the route of a mission that does not return.
 With a flight limit (options.max_flight_m > 0) the targets are split into sorties, closed
@@ -15,10 +16,10 @@ from vlpa_interfaces.msg import ErrorCode, Route, Scene
 from vlpa_interfaces.srv import OrderWaypoints
 
 from vlpa_planning.conversions import (error, fill_route_geometry, flight_limit, georef_from_msg,
-                                       planning_frame, returns_home, route_from, visit_length)
+                                       returns_home, route_from, visit_length)
 from vlpa_planning.planner import order_sorties, order_targets, warm_up
 from vlpa_planning.ros_common import (LATCHED, PipelineSubscription, declare_grid_parameters,
-                                      grid_of, spin, stage_error)
+                                      frame_msg, frame_of, spin, stage_error)
 from vlpa_planning.sorties import ROUTING_BUDGET_S
 
 
@@ -72,7 +73,7 @@ class TspNode(Node):
         home_px = georef.latlon_to_pixel(scene.home.latitude, scene.home.longitude)
         targets_px = [(t.x, t.y) for t in scene.targets]
         budget = self.get_parameter('time_budget_s').value
-        frame = planning_frame(grid_of(self, scene), {'home': home_px})
+        frame = frame_of(self, scene, {'home': home_px})
         if frame.note:
             route.warnings.append(frame.note)
         (home_on_grid,) = frame.on_grid([home_px])
@@ -89,6 +90,7 @@ class TspNode(Node):
         if result.code != ErrorCode.SUCCESS:
             return
         route.order = [int(i) for i in result.order]
+        route.grid = frame_msg(self, frame)
         for target, planned in zip(route.targets, frame.on_tile(result.targets_px)):
             if (target.x, target.y) != tuple(planned):
                 target.x, target.y = (float(v) for v in planned)
