@@ -10,8 +10,10 @@ import cv2
 import numpy as np
 import pytest
 
+from vlpa_perception.area import ArraySource, merge_windows, window_tasks
 from vlpa_perception.errors import PerceptionCode, PerceptionError
 from vlpa_perception.pointing import make_backend
+from vlpa_perception.scheduler import FairScheduler, Job
 from vlpa_perception.synthetic import make_tile
 
 
@@ -26,7 +28,10 @@ class StandInServer:
     def __init__(self):
         self.requests = []
         self.replies = []
+        self.default = (500, {'error': 'x'})   # the reply once `replies` is empty
         self.delay_s = 0.0
+        self.in_flight = self.most_in_flight = 0
+        lock = threading.Lock()
         owner = self
 
         class Handler(BaseHTTPRequestHandler):
@@ -50,8 +55,13 @@ class StandInServer:
                 length = int(self.headers['Content-Length'])
                 body = json.loads(self.rfile.read(length))
                 owner.requests.append(('POST', self.path, body, dict(self.headers)))
+                with lock:
+                    owner.in_flight += 1
+                    owner.most_in_flight = max(owner.most_in_flight, owner.in_flight)
                 time.sleep(owner.delay_s)
-                status, reply = owner.replies.pop(0) if owner.replies else (500, {'error': 'x'})
+                status, reply = owner.replies.pop(0) if owner.replies else owner.default
+                with lock:
+                    owner.in_flight -= 1
                 self._send(status, reply)
 
         self.httpd = _QuietServer(('127.0.0.1', 0), Handler)
@@ -178,3 +188,31 @@ def test_unreachable_server_and_bad_parameters():
         with pytest.raises(PerceptionError) as info:
             make_backend('remote', **bad)
         assert info.value.code == PerceptionCode.INVALID_INPUT
+
+
+def test_window_workers_keep_that_many_requests_in_flight(server):
+    """The pointing node's scheduler with 4 workers over an area of 16 windows: the server has
+    4 requests at once, never more, and the merged objects are those of one window at a time.
+    (A stand-in server: no VLM server can run on these machines.)"""
+    image, _ = make_tile(seed=3, size=1024)
+    backend = _backend(server)
+    server.default = (200, _chat('<point x="50" y="50">b</point>'))   # each window's centre
+    notes = []
+    tasks = window_tasks(backend, ArraySource(image), ['building'], frozenset(), None, notes,
+                         256, 0)
+    assert len(tasks) == 16
+    one_at_a_time = merge_windows([task() for task in tasks], frozenset())
+    assert server.most_in_flight == 1
+    server.delay_s, server.most_in_flight = 0.2, 0
+    scheduler, outcome = FairScheduler(workers=4), []
+    scheduler.submit(Job(lambda: tasks, lambda results: merge_windows(results, frozenset()),
+                         lambda merged, error: outcome.append((merged, error))))
+    deadline = time.monotonic() + 30.0
+    while not outcome and time.monotonic() < deadline:
+        time.sleep(0.05)
+    scheduler.close()
+    [(merged, error)] = outcome
+    assert error is None
+    assert server.most_in_flight == 4
+    assert sorted((o.x, o.y) for o in merged) == sorted((o.x, o.y) for o in one_at_a_time)
+    assert len(merged) == 16
