@@ -49,7 +49,7 @@ def _heuristic(r, c, gr, gc, sx, sy, sd):
     return d * sd + (dc - d) * sx + (dr - d) * sy
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _search(free, width, start, goals, sx, sy, sd, use_heuristic, g, parent, stamp, closed,
             goal_stamp, epoch, head, pool_node, pool_next, pool_g, limit, settled):
     """Shortest paths (integer step costs sx, sy, sd) from `start` until every goal is settled,
@@ -256,7 +256,7 @@ def _polyline_length(us, vs, keep, ex, ey):
     return total
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _tree_lengths(occ, parent, goals, width, su, sv, gus, gvs, smooth, ex, ey):
     """Ground length of the (shortened when `smooth`) tree path to each reached goal."""
     out = np.empty(goals.size)

@@ -309,7 +309,7 @@ def _half_widths(margin_m: float, mx: float, my: float) -> np.ndarray:
     return out
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _fill_polygon(pixels, poly):
     """OR into `pixels` the pixels whose centres the polygon holds (even-odd rule): on each
     row, a crossing edge at x flips every pixel whose centre lies left of x."""
@@ -343,7 +343,7 @@ def _fill_polygon(pixels, poly):
                     pixels[row, col] = True
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _grow_into_cells(pixels, half_widths, cell_of_row, cell_of_col, cells):
     """Mark the cells holding a pixel within the margin of an obstacle pixel.
 
