@@ -77,7 +77,7 @@ def test_unknown_method_is_rejected():
 
 def _alpha_by_tree_walks(d):
     """alpha(i, j) = d(i, j) - the longest edge on the path from i to j in scipy's minimum
-    spanning tree, by a walk of the tree from every node."""
+    spanning tree, by a walk of the tree from every node (d > 0 off the diagonal)."""
     tree = minimum_spanning_tree(d).toarray()
     tree = np.maximum(tree, tree.T)
     m = len(d)
@@ -101,8 +101,14 @@ def test_candidates_are_the_alpha_nearest_and_end(closed):
     pts = np.vstack((rng.random((40, 2)), rng.random((40, 2)) + 50.0))
     d = tsp._extended(_euclid(pts), closed)
     end = len(d) - 1
-    nbr = tsp._candidates(d)
-    alpha, tree = _alpha_by_tree_walks(d[:end, :end])
+    route = tsp._nearest_neighbour(d)
+    nbr = tsp._candidates(d, route)
+    pi, _ = tsp._pi_values(d, end, tsp._cost(d, route[:-1]) + d[route[-2], 0])
+    # alpha does not change when every edge gains the same: keep them positive for scipy
+    w = d[:end, :end] + pi[:, None] + pi[None, :]
+    w = w - w.min() + 1.0
+    np.fill_diagonal(w, 0.0)
+    alpha, tree = _alpha_by_tree_walks(w)
     for i in range(len(d)):
         row = list(nbr[i])
         assert [d[i, c] for c in row] == sorted(d[i, c] for c in row)
@@ -116,6 +122,26 @@ def test_candidates_are_the_alpha_nearest_and_end(closed):
         assert set(np.flatnonzero(tree[i])) <= set(row)
     cross = [(i, c) for i in range(80) for c in nbr[i] if c < 80 and (i < 40) != (c < 40)]
     assert cross, 'the link between the clusters must be a candidate'
+
+
+def test_pi_values_raise_the_tree_bound_but_not_above_a_tour():
+    rng = np.random.default_rng(8)
+    for n, tour in ((9, None), (200, 'ils')):
+        d = _euclid(rng.random((n, 2)) * 100)
+        shortest = tsp.brute_force(d, True)[1] if tour is None else tsp.solve(
+            d, True, tour, time_budget_s=1.0).cost
+        # the solver's upper bound is a nearest-neighbour tour, about this much longer
+        pi, bound = tsp._pi_values(d, n, 1.25 * shortest)
+        w = d + pi[:, None] + pi[None, :] + 1000.0
+        np.fill_diagonal(w, 0.0)
+        one_tree = minimum_spanning_tree(w[1:, 1:]).sum() + np.sort(w[0, 1:])[:2].sum()
+        held_karp = one_tree - 1000.0 * n - 2 * pi.sum()
+        # the 1-tree on the sparse graph (every node's PI_GRAPH nearest) is the minimum one
+        # when the graph is complete, else no shorter and close
+        assert bound == pytest.approx(held_karp, rel=1e-9 if n <= tsp.PI_GRAPH else 1e-2)
+        assert bound >= held_karp - 1e-9
+        assert held_karp <= shortest + 1e-9
+        assert held_karp > 1.05 * minimum_spanning_tree(d).sum() and held_karp > 0.97 * shortest
 
 
 @pytest.mark.parametrize('closed', [True, False])
@@ -148,7 +174,7 @@ def test_lk_changes_routes_by_the_length_it_reports():
         route = np.array([0, *rng.permutation(np.arange(1, 15)), 15], np.int64)
         pos = np.empty_like(route)
         pos[route] = np.arange(route.size)
-        nbr = tsp._candidates(d)
+        nbr = tsp._candidates(d, route)
         out, flips, added, firsts = _lk_workspace(nbr)
         for a in route:
             before = route.copy()
@@ -183,19 +209,34 @@ TSPLIB_P654 = Path(__file__).resolve().parents[2].parent / 'shared' / 'benchmark
 
 
 @pytest.mark.skipif(not TSPLIB_P654.is_file(), reason='no shared TSPLIB set')
-def test_kicks_never_lengthen_the_route_on_clustered_targets():
+def test_kicks_never_lengthen_the_best_route_on_clustered_targets():
     # p654: few long edges between clusters, so the long-edge kicks often draw a cut twice
     d = tsp._extended(tsplib.read(TSPLIB_P654).distances(), True)
-    nbr = tsp._candidates(d)
-    long_from = d[np.arange(len(d)), nbr[:, tsp.LONG_EDGE_RANK]]
     route = tsp._nearest_neighbour(d)
+    nbr = tsp._candidates(d, route)
+    long_from = d[np.arange(len(d)), nbr[:, tsp.LONG_EDGE_RANK]]
     pos = np.empty_like(route)
     pos[route] = np.arange(len(d))
-    cost, stall = tsp._cost(d, route), 0
+    best = route.copy()
+    state = np.array([tsp._cost(d, route), tsp._cost(d, route), 2.0])
+    cost, stall, uphill = state[0], 0, 0
     for block in range(200):
         _, stall = tsp._kicks(d, route, pos, nbr, long_from, tsp.KICKS_PER_CALL,
-                              1 + block * tsp.KICKS_PER_CALL, stall, 10 ** 9)
+                              1 + block * tsp.KICKS_PER_CALL, stall, 10 ** 9, best, state)
         assert np.array_equal(pos[route], np.arange(len(d)))
-        assert tsp._cost(d, route) <= cost, f'block {block}'
-        cost = tsp._cost(d, route)
-    assert sorted(route) == list(range(len(d)))
+        assert tsp._cost(d, best) == pytest.approx(state[0]) and state[0] <= cost, block
+        assert tsp._cost(d, route) == pytest.approx(state[1]) and state[1] >= state[0]
+        cost = state[0]
+        uphill += state[1] > state[0]
+    assert sorted(route) == list(range(len(d))) and sorted(best) == list(range(len(d)))
+    assert uphill > 0, 'some kicks must have been kept longer'
+
+
+def test_a_fixed_end_path_by_ils_is_as_short_as_by_fast_tsp():
+    # the forcing adds a constant to every edge, which the ILS temperature must not see
+    rng = np.random.default_rng(12)
+    d = _euclid(rng.random((152, 2)) * 1000)
+    ils = tsp.solve_fixed_end(d, 'ils', 0.3)
+    reference = tsp.solve_fixed_end(d, 'fast_tsp', 0.5)
+    assert sorted(ils.order) == list(range(150))
+    assert ils.cost <= 1.01 * reference.cost

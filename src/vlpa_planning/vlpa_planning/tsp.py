@@ -9,20 +9,23 @@ home) on the same solvers.
 Solvers: `exact` (Held-Karp dynamic programming, N <= EXACT_MAX_TARGETS); `ils` (nearest
 neighbour start, then Lin-Kernighan chains of 2-opt flips (up to LK_DEPTH deep, LK_BREADTH first
 steps tried) and Or-opt, with don't-look bits, over candidate lists of the CANDIDATES
-alpha-nearest nodes (alpha from the minimum spanning tree, which keeps the links between
-clusters); then iterated local search with seeded double-bridge kicks, re-optimised around
-their eight touched nodes only and undone over the positions they changed when they made the
-route longer. A kick puts three adjacent segments in reverse order, each kept as it runs
-(a B C D y -> a D C B y: four edges changed, which the Lin-Kernighan chains seldom undo, unlike
-the swap of two segments, a sequential 3-opt move they mostly reverted); the segments have
-1..KICK_SEGMENT nodes, or (LONG_KICK_SHARE of the kicks) the cuts are at four long edges
-anywhere, which reorders whole clusters without breaking them. Counted (at most a number
-of kicks, and stopping after a run of kicks that found nothing shorter) so the result is
-reproducible: KICKS_PER_SECOND kicks per second of budget, and a larger budget runs the same
-kicks and more, so it never gives a longer route; the wall clock caps the search at CAP_FACTOR
-times the budget and the result says so when it does); `fast_tsp` (the fast-tsp package,
-pinned fast-tsp==0.2.2, an Or-opt/LK solver; time-bounded and seeded randomly, so it is not
-reproducible).
+alpha-nearest nodes (alpha from the minimum 1-tree under the node penalties pi of a
+subgradient ascent on the Held-Karp bound, as in LKH, which keeps the links between clusters);
+then iterated local search with seeded double-bridge kicks, re-optimised around their eight
+touched nodes only and undone over the positions they changed when rejected. A kick puts three
+adjacent segments in reverse order, each kept as it runs (a B C D y -> a D C B y: four edges
+changed, which the Lin-Kernighan chains seldom undo, unlike the swap of two segments, a
+sequential 3-opt move they mostly reverted); the segments have 1..KICK_SEGMENT nodes, or
+(LONG_KICK_SHARE of the kicks) the cuts are at four long edges anywhere, which reorders whole
+clusters without breaking them. A kick is kept when not longer, or longer by g with
+probability exp(-g / T) (T: TEMPERATURE x the median edge of the first local optimum); the
+search goes back to the best route after RESET kicks in a row without a new best, and returns
+the best. Counted (at most a number of kicks, and stopping after a run of kicks that found
+nothing shorter) so the result is reproducible: KICKS_PER_SECOND kicks per second of budget,
+and a larger budget runs the same kicks and more, so it never gives a longer route; the wall
+clock caps the search at CAP_FACTOR times the budget and the result says so when it does);
+`fast_tsp` (the fast-tsp package, pinned fast-tsp==0.2.2, an Or-opt/LK solver; time-bounded
+and seeded randomly, so it is not reproducible).
 """
 
 import math
@@ -36,9 +39,9 @@ from vlpa_planning.errors import PlanningCode, PlanningError
 
 EXACT_MAX_TARGETS = 12
 CANDIDATES = 8
-LK_DEPTH = 30
+LK_DEPTH = 10
 LK_BREADTH = 3
-KICKS_PER_SECOND = 4000
+KICKS_PER_SECOND = 6500
 MIN_KICKS = 200
 KICKS_PER_CALL = 16
 CAP_FACTOR = 4.0
@@ -47,6 +50,11 @@ KICK_SEGMENT = 30
 LONG_KICK_SHARE = 0.1
 LONG_EDGE_RANK = 4
 LONG_EDGE_TRIES = 150
+PI_ROUNDS = 100
+PI_GRAPH = 10
+PI_PATIENCE = 5
+TEMPERATURE = 0.1
+RESET = 300
 
 
 @dataclass(frozen=True)
@@ -83,7 +91,12 @@ def solve(dist, closed: bool, method: str = 'auto', time_budget_s: float = 0.3,
     large ones improve rarely but steadily). Both are counts, so the result does not depend on
     machine speed unless the wall clock cuts in at CAP_FACTOR * time_budget_s (then `capped`).
     """
-    dist = _check_matrix(dist)
+    return _solve(_check_matrix(dist), closed, method, time_budget_s, kicks, stall_kicks, 0.0)
+
+
+def _solve(dist, closed, method, time_budget_s, kicks, stall_kicks, offset) -> TspResult:
+    """`solve` on a checked matrix whose edges all carry `offset` but those of length 0 (the
+    ILS takes its temperature from the edges less it)."""
     n = dist.shape[0] - 1
     if method == 'auto':
         method = 'exact' if n <= EXACT_MAX_TARGETS else 'ils'
@@ -101,7 +114,7 @@ def solve(dist, closed: bool, method: str = 'auto', time_budget_s: float = 0.3,
             kicks = max(MIN_KICKS, int(KICKS_PER_SECOND * time_budget_s))
         if stall_kicks is None:
             stall_kicks = max(MIN_STALL_KICKS, n * n // 10)
-        order, capped = _ils(dist, closed, time_budget_s, kicks, stall_kicks)
+        order, capped = _ils(dist, closed, time_budget_s, kicks, stall_kicks, offset)
         return TspResult(order, route_cost(dist, order, closed), 'ils', False, capped)
     if method == 'fast_tsp':
         order = _fast_tsp(dist, closed, time_budget_s)
@@ -122,10 +135,11 @@ def solve_fixed_end(dist, method: str = 'auto', time_budget_s: float = 0.3) -> T
         raise PlanningError(PlanningCode.INVALID_INPUT, 'a path with a fixed end needs both '
                             f'ends in the matrix, got shape {dist.shape}')
     end = dist.shape[0] - 1
-    forced = dist + (float(dist.max()) * dist.shape[0] + 1.0)
+    offset = float(dist.max()) * dist.shape[0] + 1.0
+    forced = dist + offset
     np.fill_diagonal(forced, 0.0)
     forced[0, end] = forced[end, 0] = 0.0
-    result = solve(forced, True, method, time_budget_s)
+    result = _solve(forced, True, method, time_budget_s, None, None, offset)
     order = list(result.order)  # tour nodes 1..N+1 as 0..N: N is the fixed end
     if order[0] == end - 1:
         order.reverse()
@@ -527,20 +541,25 @@ def _long_edge_cut(d, route, long_from, exclude0, exclude1):
 
 
 @numba.njit(cache=True)
-def _kicks(d, route, pos, nbr, long_from, n_kicks, seed, stall, stall_limit):
-    """Iterated local search: double-bridge kicks, keep the result when not worse.
+def _kicks(d, route, pos, nbr, long_from, n_kicks, seed, stall, stall_limit, best_route, state):
+    """Iterated local search: double-bridge kicks, each kept when not longer, or longer by g
+    with probability exp(-g / temperature) (so the search can leave a local optimum that no
+    kick escapes downhill); best_route keeps the shortest route, which the search goes back
+    to after each RESET kicks in a row without a new best. state: the best and current
+    lengths (updated) and the temperature.
 
     Runs n_kicks kicks or until `stall_limit` kicks in a row (counting the `stall` carried in)
-    have not shortened the route. Each kick is re-optimised around its eight touched nodes
-    only; its length change is summed move by move and a rejected kick is undone over the
-    positions it changed, so a kick costs no O(N) pass. Returns (kicks run, stall count)."""
+    have not shortened the best route. Each kick is re-optimised around its eight touched
+    nodes only; its length change is summed move by move and a rejected kick is undone over
+    the positions it changed, so a kick costs no O(N) pass (besides a new best's copy).
+    Returns (kicks run, stall count)."""
     np.random.seed(seed)
     m = route.size
     seg = min(KICK_SEGMENT, (m - 2) // 3)
     if seg < 1:
         return 0, stall
     queued = np.zeros(m, np.bool_)
-    best = _cost(d, route)
+    best, cur, temperature = state[0], state[1], state[2]
     saved = route.copy()
     span = np.empty(2, np.int64)
     gain = np.empty(1)
@@ -595,27 +614,38 @@ def _kicks(d, route, pos, nbr, long_from, n_kicks, seed, stall, stall_limit):
         for t in kicked:
             queued[t] = True
         _local_search(d, route, pos, nbr, kicked, queued, span, gain, buf)
-        if gain[0] < -1e-9 * max(best, 1.0):
-            stall = 0
-        else:
-            stall += 1
+        stall += 1
         s0, s1 = span[0], span[1] + 1
-        if gain[0] <= 1e-12 * max(best, 1.0):
-            best += gain[0]
+        g = gain[0]
+        if g <= 1e-12 * max(best, 1.0) or (temperature > 0.0 and
+                                           np.random.random() < np.exp(-g / temperature)):
+            cur += g
             saved[s0:s1] = route[s0:s1]
+            if cur < best - 1e-9 * max(best, 1.0):
+                best = cur
+                best_route[:] = route
+                stall = 0
         else:
             route[s0:s1] = saved[s0:s1]
             for i in range(s0, s1):
                 pos[route[i]] = i
+        if stall % RESET == 0 and cur > best:
+            route[:] = best_route
+            saved[:] = best_route
+            for i in range(m):
+                pos[route[i]] = i
+            cur = best
+    state[0], state[1] = best, cur
     return done, stall
 
 
 @numba.njit(cache=True)
-def _alpha_nearest(d, k):
-    """Per node, the k nodes of least alpha-nearness (ties by distance): d(i, j) minus the
-    longest edge on the minimum-spanning-tree path from i to j, so 0 on tree edges. Prim's
-    tree (O(m^2)), then one walk of the tree from every node."""
-    m = d.shape[0]
+def _alpha_nearest(d, pi, k):
+    """Per node i < m = pi.size, the k nodes of least alpha-nearness (ties by distance), under
+    the weights w(i, j) = d(i, j) + pi[i] + pi[j]: w(i, j) minus the longest edge on the
+    minimum-spanning-tree path from i to j, so 0 on tree edges. Prim's tree (O(m^2)), then
+    one walk of the tree from every node."""
+    m = pi.size
     in_tree = np.zeros(m, np.bool_)
     key = np.full(m, np.inf)
     link = np.full(m, -1, np.int64)
@@ -627,8 +657,8 @@ def _alpha_nearest(d, k):
                 u = v
         in_tree[u] = True
         for v in range(m):
-            if not in_tree[v] and d[u, v] < key[v]:
-                key[v] = d[u, v]
+            if not in_tree[v] and d[u, v] + pi[u] + pi[v] < key[v]:
+                key[v] = d[u, v] + pi[u] + pi[v]
                 link[v] = u
     # tree adjacency, compressed rows
     degree = np.zeros(m + 1, np.int64)
@@ -642,7 +672,7 @@ def _alpha_nearest(d, k):
     for v in range(1, m):
         for x, y in ((v, link[v]), (link[v], v)):
             adj[fill[x]] = y
-            weight[fill[x]] = d[x, y]
+            weight[fill[x]] = d[x, y] + pi[x] + pi[y]
             fill[x] += 1
     out = np.empty((m, k), np.int64)
     best_a = np.empty(k)
@@ -669,8 +699,8 @@ def _alpha_nearest(d, k):
         for j in range(m):
             if j == i:
                 continue
-            a = d[i, j] - longest[j]
-            dij = d[i, j]
+            dij = d[i, j] + pi[i] + pi[j]
+            a = dij - longest[j]
             if filled == k and (a > best_a[k - 1] or (a == best_a[k - 1]
                                                       and dij >= best_d[k - 1])):
                 continue
@@ -688,13 +718,214 @@ def _alpha_nearest(d, k):
     return out
 
 
-def _candidates(d: np.ndarray) -> np.ndarray:
+@numba.njit(cache=True)
+def _sparse_graph(d, m, k):
+    """The graph of the subgradient's 1-trees on nodes 0..m-1: the union of every node's k
+    nearest and the minimum spanning tree of nodes 1..m-1 (which keeps them connected
+    without node 0), as compressed rows (start, adj)."""
+    near = np.empty((m, k), np.int64)
+    nd = np.empty(k)
+    for i in range(m):
+        filled = 0
+        for j in range(m):
+            if j == i:
+                continue
+            x = d[i, j]
+            if filled == k and x >= nd[k - 1]:
+                continue
+            slot = filled if filled < k else k - 1
+            while slot > 0 and nd[slot - 1] > x:
+                nd[slot] = nd[slot - 1]
+                near[i, slot] = near[i, slot - 1]
+                slot -= 1
+            nd[slot] = x
+            near[i, slot] = j
+            filled = min(filled + 1, k)
+    in_tree = np.zeros(m, np.bool_)
+    in_tree[0] = True
+    key = np.full(m, np.inf)
+    link = np.full(m, -1, np.int64)
+    key[1] = 0.0
+    for _ in range(m - 1):
+        u = -1
+        for v in range(m):
+            if not in_tree[v] and (u < 0 or key[v] < key[u]):
+                u = v
+        in_tree[u] = True
+        for v in range(m):
+            if not in_tree[v] and d[u, v] < key[v]:
+                key[v] = d[u, v]
+                link[v] = u
+    count = np.zeros(m + 1, np.int64)
+    for i in range(m):
+        for j in near[i]:
+            count[i + 1] += 1
+            count[j + 1] += 1
+    for v in range(2, m):
+        count[v + 1] += 1
+        count[link[v] + 1] += 1
+    start = np.cumsum(count)
+    fill = start[:m].copy()
+    adj = np.empty(start[m], np.int64)
+    for i in range(m):
+        for j in near[i]:
+            adj[fill[i]] = j
+            fill[i] += 1
+            adj[fill[j]] = i
+            fill[j] += 1
+    for v in range(2, m):
+        u = link[v]
+        adj[fill[v]] = u
+        fill[v] += 1
+        adj[fill[u]] = v
+        fill[u] += 1
+    return start, adj
+
+
+@numba.njit(cache=True)
+def _one_tree(d, start, adj, pi, degree, heap_node, heap_key, where, key, in_tree):
+    """Minimum 1-tree under d(i, j) + pi[i] + pi[j]: Prim's spanning tree of nodes 1..m-1 on
+    the graph (start, adj), with a binary heap, and node 0's two shortest edges (as many
+    edges as a tour, so its length less 2 sum(pi) is at most any tour's length); fills degree
+    (of each node), returns the 1-tree's length. The other arrays are workspaces of pi.size."""
+    m = pi.size
+    key[:] = np.inf
+    in_tree[:] = False
+    in_tree[0] = True
+    where[:] = -1
+    degree[:] = 0
+    link = np.full(m, -1, np.int64)
+    size = 1
+    heap_node[0] = 1
+    heap_key[0] = 0.0
+    where[1] = 0
+    key[1] = 0.0
+    total = 0.0
+    while size:
+        u = heap_node[0]
+        total += heap_key[0]
+        in_tree[u] = True
+        where[u] = -1
+        size -= 1
+        if size:
+            # sift the last entry down from the root
+            xn = heap_node[size]
+            xk = heap_key[size]
+            i = 0
+            while True:
+                c = 2 * i + 1
+                if c >= size:
+                    break
+                if c + 1 < size and heap_key[c + 1] < heap_key[c]:
+                    c += 1
+                if heap_key[c] >= xk:
+                    break
+                heap_node[i] = heap_node[c]
+                heap_key[i] = heap_key[c]
+                where[heap_node[i]] = i
+                i = c
+            heap_node[i] = xn
+            heap_key[i] = xk
+            where[xn] = i
+        if link[u] >= 0:
+            degree[u] += 1
+            degree[link[u]] += 1
+        pu = pi[u]
+        for e in range(start[u], start[u + 1]):
+            v = adj[e]
+            if in_tree[v]:
+                continue
+            w = d[u, v] + pu + pi[v]
+            if w < key[v]:
+                key[v] = w
+                link[v] = u
+                i = where[v]
+                if i < 0:
+                    i = size
+                    size += 1
+                # sift up
+                while i > 0:
+                    par = (i - 1) // 2
+                    if heap_key[par] <= w:
+                        break
+                    heap_node[i] = heap_node[par]
+                    heap_key[i] = heap_key[par]
+                    where[heap_node[i]] = i
+                    i = par
+                heap_node[i] = v
+                heap_key[i] = w
+                where[v] = i
+    first = second = -1
+    for v in range(1, m):
+        w = d[0, v] + pi[0] + pi[v]
+        if first < 0 or w < d[0, first] + pi[0] + pi[first]:
+            second = first
+            first = v
+        elif second < 0 or w < d[0, second] + pi[0] + pi[second]:
+            second = v
+    degree[0] = 2
+    degree[first] += 1
+    degree[second] += 1
+    return total + 2.0 * pi[0] + d[0, first] + pi[first] + d[0, second] + pi[second]
+
+
+@numba.njit(cache=True)
+def _pi_values(d, m, upper):
+    """Node penalties pi for nodes 0..m-1 by subgradient ascent (Held and Karp) on the lower
+    bound w(pi) = (1-tree under d(i, j) + pi[i] + pi[j], `_one_tree`) - 2 sum(pi), which is at
+    most any tour's length: pi grows on nodes of degree above 2 and shrinks on leaves, so the
+    1-tree comes closer to a tour. Polyak steps lam (upper - w) / |v|^2 towards `upper`, an
+    upper bound (a tour's length), lam halved after PI_PATIENCE rounds without a better bound;
+    the direction v is 0.7 (degree - 2) + 0.3 the last one; PI_ROUNDS rounds on the sparse
+    graph of every node's PI_GRAPH nearest. Returns (the pi of the best bound, that bound)."""
+    start, adj = _sparse_graph(d, m, min(PI_GRAPH, m - 1))
+    pi = np.zeros(m)
+    best_pi = pi.copy()
+    degree = np.empty(m, np.int64)
+    heap_node = np.empty(m, np.int64)
+    heap_key = np.empty(m)
+    where = np.empty(m, np.int64)
+    key = np.empty(m)
+    in_tree = np.empty(m, np.bool_)
+    last = np.zeros(m)
+    best_w = -np.inf
+    lam = 1.0
+    since = 0
+    for _ in range(PI_ROUNDS):
+        w = _one_tree(d, start, adj, pi, degree, heap_node, heap_key, where, key,
+                      in_tree) - 2.0 * pi.sum()
+        if w > best_w + 1e-9 * abs(w):
+            best_w = w
+            best_pi[:] = pi
+            since = 0
+        else:
+            since += 1
+            if since >= PI_PATIENCE:
+                lam *= 0.5
+                since = 0
+        norm = 0.0
+        for i in range(m):
+            v = 0.7 * (degree[i] - 2) + 0.3 * last[i]
+            norm += v * v
+        if norm == 0.0 or upper <= w:
+            break
+        t = lam * (upper - w) / norm
+        for i in range(m):
+            v = 0.7 * (degree[i] - 2) + 0.3 * last[i]
+            pi[i] += t * v
+            last[i] = v
+    return best_pi, best_w
+
+
+def _candidates(d: np.ndarray, route: np.ndarray) -> np.ndarray:
     """Per node, by increasing distance: its CANDIDATES alpha-nearest among home and the
-    targets (spanning-tree links first, so the links between clusters are there) and END;
-    END has home's list and home. alpha is taken without END, which is as near to every
-    node on an open path and would make the tree a star."""
+    targets and END; END has home's list and home. alpha is taken under the subgradient's pi
+    (`_pi_values`, towards the length of `route` closed at home), which make the tree more
+    like a tour; it keeps the tree's links between clusters. It is taken without END, which
+    is as near to every node on an open path and would make the tree a star."""
     m = d.shape[0]
-    near = _alpha_nearest(d[:m - 1, :m - 1], min(CANDIDATES, m - 2))
+    pi, _ = _pi_values(d, m - 1, _cost(d, route[:-1]) + d[route[-2], 0])
+    near = _alpha_nearest(d, pi, min(CANDIDATES, m - 2))
     lists = np.empty((m, near.shape[1] + 1), np.int64)
     lists[:m - 1, :-1] = near
     lists[:m - 1, -1] = m - 1
@@ -706,19 +937,24 @@ def _candidates(d: np.ndarray) -> np.ndarray:
 
 
 def _ils(dist: np.ndarray, closed: bool, time_budget_s: float, n_kicks: int,
-         stall_limit: int) -> tuple[tuple[int, ...], bool]:
+         stall_limit: int, offset: float) -> tuple[tuple[int, ...], bool]:
     deadline = time.perf_counter() + CAP_FACTOR * time_budget_s
     d = _extended(dist, closed)
-    nbr = _candidates(d)
+    route = _nearest_neighbour(d)
+    nbr = _candidates(d, route)
     # an edge is long when longer than the way from its first node to its candidate number
     # LONG_EDGE_RANK (0-based)
     long_from = d[np.arange(d.shape[0]), nbr[:, min(LONG_EDGE_RANK, nbr.shape[1] - 1)]]
-    route = _nearest_neighbour(d)
     pos = np.empty_like(route)
     pos[route] = np.arange(route.size)
     queued = np.ones(route.size, np.bool_)
     _local_search(d, route, pos, nbr, route.copy(), queued, np.zeros(2, np.int64), np.zeros(1),
                   np.empty(route.size * 8 + 16, np.int64))
+    best = route.copy()
+    # best length, current length, temperature
+    edges = d[route[:-1], route[1:]]
+    state = np.array([_cost(d, route), _cost(d, route),
+                      TEMPERATURE * np.median(edges[edges > 0] - offset) if edges.any() else 0.0])
     done = stall = 0
     capped = False
     while done < n_kicks and stall < stall_limit:
@@ -726,12 +962,12 @@ def _ils(dist: np.ndarray, closed: bool, time_budget_s: float, n_kicks: int,
             capped = True
             break
         ran, stall = _kicks(d, route, pos, nbr, long_from, min(KICKS_PER_CALL, n_kicks - done),
-                            1 + done, stall, stall_limit)
+                            1 + done, stall, stall_limit, best, state)
         if ran == 0:
             break
         done += ran
     n = dist.shape[0] - 1
-    return tuple(int(v) - 1 for v in route[1:n + 1]), capped
+    return tuple(int(v) - 1 for v in best[1:n + 1]), capped
 
 
 def _fast_tsp(dist: np.ndarray, closed: bool, time_budget_s: float) -> tuple[int, ...]:
