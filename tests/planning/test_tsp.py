@@ -233,7 +233,6 @@ def test_kicks_never_lengthen_the_best_route_on_clustered_targets():
 
 
 def test_a_fixed_end_path_by_ils_is_as_short_as_by_fast_tsp():
-    # the forcing adds a constant to every edge, which the ILS temperature must not see
     rng = np.random.default_rng(12)
     d = _euclid(rng.random((152, 2)) * 1000)
     ils = tsp.solve_fixed_end(d, 'ils', 0.3)
