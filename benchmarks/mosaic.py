@@ -23,6 +23,7 @@ import platform
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
 
@@ -69,14 +70,22 @@ def _peak_mb(up, name: str) -> float:
     return float('nan')
 
 
-def _small_plan(namespace: str, folder: Path) -> subprocess.Popen:
+def _small_plan(namespace: str, folder: Path, small: dict) -> None:
+    """Start the bundled tile's `vlpa plan`; a thread puts its end time and output in `small`
+    (its time is its own, not the area's)."""
     example = json.loads((EXAMPLE / 'example.json').read_text())
     bounds = ','.join(map(str, example['bounds']))
-    return subprocess.Popen(
+    process = subprocess.Popen(
         [sys.executable, '-m', 'vlpa_bringup.cli', 'plan', '--namespace', namespace,
          '--image', str(EXAMPLE / 'tile.png'), '--bounds', bounds,
          '--instruction', PAPER_INSTRUCTION, '--out', str(folder / 'small'), '--timeout', '600'],
         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+
+    def wait():
+        output, _ = process.communicate(timeout=600)
+        small.update(ended=time.monotonic(), output=output, ok=process.returncode == 0)
+    small.update(started=time.monotonic(), thread=threading.Thread(target=wait, daemon=True))
+    small['thread'].start()
 
 
 def run_mode(folder: Path, mosaic: Path, name: str, overrides: dict,
@@ -91,17 +100,17 @@ def run_mode(folder: Path, mosaic: Path, name: str, overrides: dict,
 
     def on_feedback(feedback):
         if feedback.stage == 'perception' and 'window' in feedback.message and not small:
-            small.update(process=_small_plan(namespace, folder / name), started=time.monotonic())
+            _small_plan(namespace, folder / name, small)
 
     with running_graph(folder, '--params', str(params_file), '--output-root',
                        str(folder)) as (namespace, node, up, _log):
         if name == 'whole':  # no window feedback: the small plan starts with the goal
-            small.update(process=_small_plan(namespace, folder / name), started=time.monotonic())
+            _small_plan(namespace, folder / name, small)
         started = time.monotonic()
         result, _feedback = plan(node, goal, timeout=900.0, also=on_feedback)
         total = time.monotonic() - started
-        output, _ = small['process'].communicate(timeout=600)
-        small_s = time.monotonic() - small['started']
+        small['thread'].join(timeout=600)
+        small_s = small['ended'] - small['started']
         peak = _peak_mb(up, 'perception')
     if result.error.code != ErrorCode.SUCCESS:
         print(f'{name}: {result.failed_stage}: {result.error.name}: {result.error.message}')
@@ -111,7 +120,7 @@ def run_mode(folder: Path, mosaic: Path, name: str, overrides: dict,
             'targets': summary['targets_found'], 'obstacles': summary['obstacles'],
             'km': summary['length_m'] / 1000.0, 'sorties': len(summary['sorties']),
             'peak': peak, 'small': small_s,
-            'small_ok': small['process'].returncode == 0 or output[-300:]}
+            'small_ok': small['ok'] or small['output'][-300:]}
 
 
 def main() -> int:

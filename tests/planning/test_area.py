@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from vlpa_planning import planner
+from vlpa_planning import planner, sorties
 from vlpa_planning.astar import GridSearch
 from vlpa_planning.errors import PlanningCode
 from vlpa_planning.grid import ObstacleGrid
@@ -163,3 +163,47 @@ def _ring_mask(size, centre, r0, r1):
     ys, xs = np.mgrid[:size, :size] + 0.5
     d = np.hypot(xs - centre[0], ys - centre[1])
     return (d >= r0) & (d <= r1)
+
+
+def test_sortie_distances_search_home_and_chains_bound_the_rest_from_above(lakes_300):
+    """Home's row is searched; `chained` puts chains of searched lengths where the estimate
+    has lower bounds, mostly above the path searched between the two (the dense matrix's;
+    below it only by the searches' own error: a grid path shortened by line of sight is not
+    the shortest)."""
+    grid, home, pts = lakes_300
+    search = planner.search_for(grid)
+    dist, exact = planner.sortie_distances(search, [home] + pts)
+    dense = planner.distance_matrix(GridSearch(grid), [home] + pts)
+    assert exact[0].all() and exact[:, 0].all() and not exact.all()
+    np.testing.assert_allclose(dist[0], dense[0], rtol=1e-9)
+    guessed = ~exact
+    assert np.median(dist[guessed] / dense[guessed]) < 1.0
+    upper = planner.chained(dist, exact)
+    np.testing.assert_array_equal(upper[exact], dist[exact])
+    ratio = upper[guessed] / dense[guessed]
+    assert np.median(ratio) >= 1.0 and np.quantile(ratio, 0.01) > 0.95
+
+
+def test_tight_sorties_keep_their_limit_once_searched(lakes_300):
+    """Flights barely longer than the farthest round trip, over lakes: a split on the lower
+    bounds goes over once its legs are searched; order_sorties' flights are all within the
+    limit on their searched legs, and refinement cuts none of them again."""
+    grid, home, pts = lakes_300
+    search = planner.search_for(grid)
+    dist, exact = planner.sortie_distances(search, [home] + pts)
+    limit = 1.2 * float((dist[0, 1:] + dist[1:, 0]).max())
+    first = sorties.plan_sorties(dist, limit)
+    for part in first.sorties:
+        planner._correct_legs(search, [home] + pts, dist, exact, [0] + [t + 1 for t in part]
+                              + [0], True)
+    assert max(sorties.sortie_length(dist, np.zeros(len(pts)), p) for p in first.sorties) > limit
+    order = planner.order_sorties(home, pts, grid, limit)
+    assert order.code == PlanningCode.SUCCESS and len(order.sortie_starts) > 3
+    ends = list(order.sortie_starts[1:]) + [len(order.order)]
+    legs = iter(order.leg_lengths)
+    for first, end in zip(order.sortie_starts, ends):
+        assert sum(next(legs) for _ in range(end - first + 1)) <= limit
+    refined = planner.refine_sorties(home, [order.targets_px[i] for i in order.order],
+                                     order.sortie_starts, grid, limit, target_ids=order.order)
+    assert refined.code == PlanningCode.SUCCESS
+    assert list(refined.sortie_starts) == list(order.sortie_starts), 'no flight was cut again'

@@ -17,6 +17,7 @@ from dataclasses import dataclass
 from typing import Optional, Sequence
 
 import numpy as np
+from scipy.sparse import csgraph, csr_matrix
 
 from vlpa_planning import sorties, tsp
 from vlpa_planning.astar import GridSearch
@@ -211,13 +212,35 @@ def estimate_distances(search: GridSearch, points: Sequence[Point], smooth: bool
     return dist, exact
 
 
+def sortie_distances(search: GridSearch, points: Sequence[Point], smooth: bool = True,
+                     neighbours: Optional[int] = NEIGHBOURS):
+    """(matrix, exact) for splitting into sorties: `estimate_distances`, with the lengths from
+    the first point (home) to every other searched (one grid search): every flight's first
+    and last legs."""
+    dist, exact = estimate_distances(search, points, smooth, neighbours)
+    if not exact.all():
+        dist[0, 1:] = dist[1:, 0] = search.distances_from(points[0], points[1:], smooth)
+        exact[0, :] = exact[:, 0] = True
+    return dist, exact
+
+
+def chained(dist, exact) -> np.ndarray:
+    """`dist` where `exact`, elsewhere the shortest chain of exact lengths (through near
+    neighbours and, after `sortie_distances`, home): an upper bound on the path, but for the
+    searches' own shortening error, where the estimate holds a lower bound."""
+    known = np.where(exact & np.isfinite(dist), dist, 0.0)
+    chains = csgraph.dijkstra(csr_matrix(known), directed=False)
+    return np.where(exact, dist, chains)
+
+
 def _route_nodes(order, closed: bool) -> list[int]:
     return [0] + [i + 1 for i in order] + ([0] if closed else [])
 
 
 def _correct_legs(search: GridSearch, points, dist, exact, nodes, smooth: bool) -> float:
-    """Replaces the lower bounds on the route's legs by their path lengths (as refinement
-    flies them); returns how much longer the route became."""
+    """Replaces the estimates on the route's legs (lower bounds, or `sortie_distances`' upper
+    bounds) by their path lengths (as refinement flies them); returns how much longer the
+    route became (negative: shorter)."""
     rise = 0.0
     for a, b in zip(nodes, nodes[1:]):
         if not exact[a, b]:
@@ -274,15 +297,15 @@ def order_targets(home_px, targets_px, grid: ObstacleGrid, closed: bool,
 
 
 def _ordering_distances(home_px, targets_px, grid, goal_tolerance, smooth, neighbours,
-                        warnings):
-    """(search, [home] + targets as planned, dist, exact) for ordering; raises _Failure (no
-    targets, bad points, a target no path from home reaches)."""
+                        warnings, distances=estimate_distances):
+    """(search, [home] + targets as planned, dist, exact) for ordering, by `distances`; raises
+    _Failure (no targets, bad points, a target no path from home reaches)."""
     if len(targets_px) == 0:
         raise _Failure(PlanningCode.NO_VIAPOINTS_GIVEN, 'no targets to visit')
     home, pts = _prepare(home_px, targets_px, grid, goal_tolerance, warnings)
     search = search_for(grid)
     stops = [home] + pts
-    dist, exact = estimate_distances(search, stops, smooth, neighbours)
+    dist, exact = distances(search, stops, smooth, neighbours)
     unreachable = [i for i in range(len(pts)) if not math.isfinite(dist[0, i + 1])]
     if unreachable:
         raise _Failure(PlanningCode.NO_VALID_PATH,
@@ -301,38 +324,38 @@ def order_sorties(home_px, targets_px, grid: ObstacleGrid, limit: float, visit_l
                   neighbours: Optional[int] = NEIGHBOURS,
                   routing_budget_s: float = sorties.ROUTING_BUDGET_S) -> OrderResult:
     """The targets in closed flights from home, each at most `limit` long: its legs (path
-    lengths as `order_targets` estimates them) plus its targets' `visit_lengths` (e.g.
-    `sorties.orbit_length`; default 0), by `sorties.plan_sorties`. Lower bounds on the legs of
-    its plan and of its alternative are replaced by path lengths; while its plan is over the
-    limit on them the targets are split again on them (SPLIT_ROUNDS at most), and the shortest
-    plan within the limit is kept (none: the last plan, and `refine_sorties` cuts what is
-    still over). A target whose own round trip
+    lengths as `sortie_distances` estimates them) plus its targets' `visit_lengths` (e.g.
+    `sorties.orbit_length`; default 0), by `sorties.plan_sorties`. Estimated legs of its plan
+    and of its alternative are replaced by path lengths; while its plan is over the limit on
+    them the targets are split again (SPLIT_ROUNDS at most) on upper bounds (`chained`), and
+    the shortest plan within the limit is kept (none: the last plan, and `refine_sorties`
+    cuts what is still over). A target whose own round trip
     exceeds the limit is NO_VALID_PATH naming it and its lengths."""
     warnings: list = []
     try:
         search, stops, dist, exact = _ordering_distances(home_px, targets_px, grid,
                                                          goal_tolerance, smooth, neighbours,
-                                                         warnings)
+                                                         warnings, sortie_distances)
     except _Failure as f:
         return OrderResult(f.code, f.message, targets_px=f.targets_px, warnings=tuple(warnings))
     pts = tuple(stops[1:])
     visit = np.zeros(len(pts)) if visit_lengths is None else \
         np.asarray(visit_lengths, np.float64)
     best = None  # the shortest plan whose flights, their legs searched, are within the limit
-    for _ in range(SPLIT_ROUNDS):
-        plan = sorties.plan_sorties(dist, limit, visit, time_budget_s, method, routing_budget_s)
+    for split in range(SPLIT_ROUNDS):
+        # first on the estimate; if its plan goes over the limit once searched (PyVRP packs
+        # flights tight on lower bounds), on upper bounds where legs are not searched yet
+        planned = dist if split == 0 or exact.all() else chained(dist, exact)
+        plan = sorties.plan_sorties(planned, limit, visit, time_budget_s, method,
+                                    routing_budget_s)
         if plan.code != PlanningCode.SUCCESS:
             return OrderResult(plan.code, plan.message, targets_px=pts,
                                warnings=tuple(warnings))
         capped = plan.capped
-        # a tight plan on lower bounds may go over once searched: its alternative may not,
-        # and the next round plans on the searched legs
         within = []
         for parts in (plan.sorties, plan.alternative):
             for part in parts:
                 _correct_legs(search, stops, dist, exact, _route_nodes(part, True), smooth)
-            # corrections only lengthen lower bounds: a plan within the limit on its own
-            # searched legs stays so
             lengths = [sorties.sortie_length(dist, visit, p) for p in parts]
             within.append(bool(parts) and max(lengths) <= limit)
             if within[-1] and (best is None or sum(lengths) < best[0]):

@@ -182,7 +182,7 @@ def _matrix_problem(dist):
     return 0
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _held_karp(dist, closed):
     """Optimal node order (1..n) from node 0; closed adds the leg back to 0."""
     n = dist.shape[0] - 1
@@ -485,7 +485,7 @@ def _try_or_opt(d, route, pos, nbr, a, span, total, out):
     total[0] += best
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _local_search(d, route, pos, nbr, queue_nodes, queued, span, gain, buf):
     """Don't-look-bit local search (Lin-Kernighan moves, then Or-opt); `queued` marks nodes
     to examine (all of queue_nodes). Adds the length change to gain[0] and widens span to the
@@ -540,7 +540,7 @@ def _long_edge_cut(d, route, long_from, exclude0, exclude1):
             return p
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _kicks(d, route, pos, nbr, long_from, n_kicks, seed, stall, stall_limit, best_route, state):
     """Iterated local search: double-bridge kicks, each kept when not longer, or longer by g
     with probability exp(-g / temperature) (so the search can leave a local optimum that no
@@ -639,7 +639,7 @@ def _kicks(d, route, pos, nbr, long_from, n_kicks, seed, stall, stall_limit, bes
     return done, stall
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _alpha_nearest(d, pi, k):
     """Per node i < m = pi.size, the k nodes of least alpha-nearness (ties by distance), under
     the weights w(i, j) = d(i, j) + pi[i] + pi[j]: w(i, j) minus the longest edge on the
@@ -869,7 +869,7 @@ def _one_tree(d, start, adj, pi, degree, heap_node, heap_key, where, key, in_tre
     return total + 2.0 * pi[0] + d[0, first] + pi[first] + d[0, second] + pi[second]
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _pi_values(d, m, upper):
     """Node penalties pi for nodes 0..m-1 by subgradient ascent (Held and Karp) on the lower
     bound w(pi) = (1-tree under d(i, j) + pi[i] + pi[j], `_one_tree`) - 2 sum(pi), which is at

@@ -17,8 +17,8 @@ run only where it finishes in reasonable time; `sparse` is the default (`planner
 nearest), one closed tour; `sorties` (with --sorties) is sparse with a flight limit of a fifth
 of the tour (at least 2.5 x the farthest round trip) and a 30 m orbit at each target, its
 length counting the orbits, and its gap taken against PyVRP run alone for --reference-s on the
-same distances (the estimate's), its legs then searched where the estimate has lower bounds
-(so both are measured as flown; the reference may then pass the limit a little).
+same distances as ours (`planner.sortie_distances`), its legs then searched where those are
+estimates, so both are measured as flown.
 """
 
 import argparse
@@ -148,7 +148,7 @@ def _plan(size: int, n: int, seed: int, neighbours, budget_s: float,
     pts = targets(grid, home, n, rng)
     apart = GridSearch(grid)  # not the planner's, whose matrix cache would hide the cost
     t0 = time.perf_counter()
-    dist, exact = planner.estimate_distances(apart, [home] + pts, neighbours=neighbours)
+    dist, _exact = planner.estimate_distances(apart, [home] + pts, neighbours=neighbours)
     t_dist = time.perf_counter() - t0
     settled = apart.cells_settled
     search = planner.search_for(grid)
@@ -183,13 +183,14 @@ def _plan(size: int, n: int, seed: int, neighbours, budget_s: float,
                sorties=len(refined.sortie_starts) or 1, over=0, reference=0.0)
     if reference_s:
         out['over'] = sum(length > limit * (1 + 1e-9) for length in refined.sortie_lengths)
-        plan = pyvrp_plan(dist, visit, limit, reference_s)
-        check(plan, n, dist, visit, limit)
         stops = [home] + pts
+        ours, known = planner.sortie_distances(search, stops)
+        plan = pyvrp_plan(ours, visit, limit, reference_s)
+        check(plan, n, ours, visit, limit)
         flown = 0.0  # the reference as flown: its legs searched where the estimate guessed
         for part in plan:
             nodes = [0] + [t + 1 for t in part] + [0]
-            flown += sum(dist[a, b] if exact[a, b] else search.astar(stops[a], stops[b]).length
+            flown += sum(ours[a, b] if known[a, b] else search.astar(stops[a], stops[b]).length
                          for a, b in zip(nodes, nodes[1:]))
         out['reference'] = flown + visit.sum()
     return out
