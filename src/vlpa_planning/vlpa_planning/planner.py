@@ -327,9 +327,9 @@ def order_sorties(home_px, targets_px, grid: ObstacleGrid, limit: float, visit_l
     lengths as `sortie_distances` estimates them) plus its targets' `visit_lengths` (e.g.
     `sorties.orbit_length`; default 0), by `sorties.plan_sorties`. Estimated legs of its plan
     and of its alternative are replaced by path lengths; while its plan is over the limit on
-    them the targets are split again (SPLIT_ROUNDS at most) on upper bounds (`chained`), and
-    the shortest plan within the limit is kept (none: the last plan, and `refine_sorties`
-    cuts what is still over). A target whose own round trip
+    them the targets are split again (SPLIT_ROUNDS at most, the last on upper bounds:
+    `chained`), and the shortest plan within the limit is kept (none: the last plan, and
+    `refine_sorties` cuts what is still over). A target whose own round trip
     exceeds the limit is NO_VALID_PATH naming it and its lengths."""
     warnings: list = []
     try:
@@ -343,9 +343,11 @@ def order_sorties(home_px, targets_px, grid: ObstacleGrid, limit: float, visit_l
         np.asarray(visit_lengths, np.float64)
     best = None  # the shortest plan whose flights, their legs searched, are within the limit
     for split in range(SPLIT_ROUNDS):
-        # first on the estimate; if its plan goes over the limit once searched (PyVRP packs
-        # flights tight on lower bounds), on upper bounds where legs are not searched yet
-        planned = dist if split == 0 or exact.all() else chained(dist, exact)
+        # on the estimate, its legs searched so far exact; if the plan still goes over the
+        # limit once searched (PyVRP packs flights tight on lower bounds), the last split on
+        # upper bounds where legs are not searched yet
+        last = split == SPLIT_ROUNDS - 1
+        planned = chained(dist, exact) if last and not exact.all() else dist
         plan = sorties.plan_sorties(planned, limit, visit, time_budget_s, method,
                                     routing_budget_s)
         if plan.code != PlanningCode.SUCCESS:
