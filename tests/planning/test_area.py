@@ -165,29 +165,28 @@ def _ring_mask(size, centre, r0, r1):
     return (d >= r0) & (d <= r1)
 
 
-def test_sortie_distances_search_home_and_chains_bound_the_rest_from_above(lakes_300):
-    """Home's row is searched; `chained` puts chains of searched lengths where the estimate
-    has lower bounds, mostly above the path searched between the two (the dense matrix's;
-    below it only by the searches' own error: a grid path shortened by line of sight is not
-    the shortest)."""
+def test_sortie_distances_search_every_leg_from_home(lakes_300):
+    """Home's row is searched (every flight's first and last legs); elsewhere the estimate
+    keeps its lower bounds, and `chained` puts chains of searched lengths there: above the path
+    searched between the two (the dense matrix's), but for the searches' own error (a grid
+    path shortened by line of sight is not the shortest)."""
     grid, home, pts = lakes_300
     search = planner.search_for(grid)
     dist, exact = planner.sortie_distances(search, [home] + pts)
     dense = planner.distance_matrix(GridSearch(grid), [home] + pts)
     assert exact[0].all() and exact[:, 0].all() and not exact.all()
     np.testing.assert_allclose(dist[0], dense[0], rtol=1e-9)
-    guessed = ~exact
-    assert np.median(dist[guessed] / dense[guessed]) < 1.0
-    upper = planner.chained(dist, exact)
+    assert np.median(dist[~exact] / dense[~exact]) < 1.0
+    upper = planner.chained(dist, exact)   # chains of searched lengths: mostly above the path
     np.testing.assert_array_equal(upper[exact], dist[exact])
-    ratio = upper[guessed] / dense[guessed]
+    ratio = upper[~exact] / dense[~exact]
     assert np.median(ratio) >= 1.0 and np.quantile(ratio, 0.01) > 0.95
 
 
 def test_tight_sorties_keep_their_limit_once_searched(lakes_300):
     """Flights barely longer than the farthest round trip, over lakes: a split on the lower
-    bounds goes over once its legs are searched; order_sorties' flights are all within the
-    limit on their searched legs, and refinement cuts none of them again."""
+    bounds goes over once its legs are searched; order_sorties cuts such flights on their
+    searched legs, so all are within the limit and refinement cuts none of them again."""
     grid, home, pts = lakes_300
     search = planner.search_for(grid)
     dist, exact = planner.sortie_distances(search, [home] + pts)

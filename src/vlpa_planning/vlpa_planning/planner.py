@@ -29,7 +29,7 @@ Point = tuple[float, float]
 DENSE_MAX_WORK = 1_000_000  # points x grid cells up to which distances are exact for all pairs
 NEIGHBOURS = 12  # beyond it, exact distances to each point's nearest; straight lengths elsewhere
 REORDER_RISE = 0.005  # re-order once when exact legs make the tour longer than this fraction
-SPLIT_ROUNDS = 3  # sorties split again on corrected legs at most this often before refinement
+SPLIT_ROUNDS = 2  # the split on the estimate, and one on chained upper bounds if needed
 
 _last_search = threading.local()  # .search: the GridSearch of this thread's last grid
 
@@ -238,9 +238,8 @@ def _route_nodes(order, closed: bool) -> list[int]:
 
 
 def _correct_legs(search: GridSearch, points, dist, exact, nodes, smooth: bool) -> float:
-    """Replaces the estimates on the route's legs (lower bounds, or `sortie_distances`' upper
-    bounds) by their path lengths (as refinement flies them); returns how much longer the
-    route became (negative: shorter)."""
+    """Replaces the lower bounds on the route's legs by their path lengths (as refinement
+    flies them); returns how much longer the route became."""
     rise = 0.0
     for a, b in zip(nodes, nodes[1:]):
         if not exact[a, b]:
@@ -326,11 +325,12 @@ def order_sorties(home_px, targets_px, grid: ObstacleGrid, limit: float, visit_l
     """The targets in closed flights from home, each at most `limit` long: its legs (path
     lengths as `sortie_distances` estimates them) plus its targets' `visit_lengths` (e.g.
     `sorties.orbit_length`; default 0), by `sorties.plan_sorties`. Estimated legs of its plan
-    and of its alternative are replaced by path lengths; while its plan is over the limit on
-    them the targets are split again (SPLIT_ROUNDS at most, the last on upper bounds:
-    `chained`), and the shortest plan within the limit is kept (none: the last plan, and
-    `refine_sorties` cuts what is still over). A target whose own round trip
-    exceeds the limit is NO_VALID_PATH naming it and its lengths."""
+    and of its alternative are replaced by path lengths, a flight over the limit on them is cut
+    in its order, and the shorter plan is kept; when its plan had to be cut, the targets are
+    split again on upper bounds where legs are unsearched (`chained`: tight flights then keep
+    the limit as searched, where PyVRP packs them over it on lower bounds), and the shortest
+    plan is kept. A target whose own round trip exceeds the limit is NO_VALID_PATH naming it
+    and its lengths."""
     warnings: list = []
     try:
         search, stops, dist, exact = _ordering_distances(home_px, targets_px, grid,
@@ -341,30 +341,34 @@ def order_sorties(home_px, targets_px, grid: ObstacleGrid, limit: float, visit_l
     pts = tuple(stops[1:])
     visit = np.zeros(len(pts)) if visit_lengths is None else \
         np.asarray(visit_lengths, np.float64)
-    best = None  # the shortest plan whose flights, their legs searched, are within the limit
+    best = None  # (total, flights, capped): the shortest plan, its legs searched
     for split in range(SPLIT_ROUNDS):
-        # on the estimate, its legs searched so far exact; if the plan still goes over the
-        # limit once searched (PyVRP packs flights tight on lower bounds), the last split on
-        # upper bounds where legs are not searched yet
-        last = split == SPLIT_ROUNDS - 1
-        planned = chained(dist, exact) if last and not exact.all() else dist
+        # again after a plan that had to be cut: on upper bounds where legs are unsearched
+        planned = dist if split == 0 else chained(dist, exact)
         plan = sorties.plan_sorties(planned, limit, visit, time_budget_s, method,
                                     routing_budget_s)
         if plan.code != PlanningCode.SUCCESS:
             return OrderResult(plan.code, plan.message, targets_px=pts,
                                warnings=tuple(warnings))
-        capped = plan.capped
-        within = []
+        over = False
         for parts in (plan.sorties, plan.alternative):
             for part in parts:
                 _correct_legs(search, stops, dist, exact, _route_nodes(part, True), smooth)
-            lengths = [sorties.sortie_length(dist, visit, p) for p in parts]
-            within.append(bool(parts) and max(lengths) <= limit)
-            if within[-1] and (best is None or sum(lengths) < best[0]):
-                best = (sum(lengths), parts, capped)
-        if within[0]:
+            # a flight over the limit on its searched legs (PyVRP packs them tight on lower
+            # bounds) is cut in its order, on those legs and home's (all searched)
+            kept = []
+            for part in parts:
+                if sorties.sortie_length(dist, visit, part) <= limit:
+                    kept.append(list(part))
+                else:
+                    kept.extend(sorties.split_tour(dist, visit, part, limit))
+                    over |= parts is plan.sorties
+            total = sum(sorties.sortie_length(dist, visit, p) for p in kept)
+            if kept and (best is None or total < best[0]):
+                best = (total, kept, plan.capped)
+        if not over:
             break
-    parts, capped = (plan.sorties, capped) if best is None else best[1:]
+    parts, capped = best[1:]
     if capped:
         warnings.append(f'sortie search cut by its wall-clock cap ({tsp.CAP_FACTOR:g} x its '
                         'budget) before its counted work ended; the sorties may vary with '
