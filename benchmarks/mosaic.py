@@ -89,9 +89,10 @@ def _small_plan(namespace: str, folder: Path, small: dict) -> None:
 
 
 def run_mode(folder: Path, mosaic: Path, name: str, overrides: dict,
-             max_flight_m: float) -> dict:
+             max_flight_m: float, routing_budget_s: float) -> dict:
     params = yaml.safe_load(open(default_params_file()))
     params['/**/pointing']['ros__parameters'].update(overrides)
+    params['/**/tsp']['ros__parameters']['routing_budget_s'] = routing_budget_s
     params_file = folder / f'{name}.yaml'
     params_file.write_text(yaml.safe_dump(params))
     goal = PlanMission.Goal(instruction=PAPER_INSTRUCTION, image_path=str(mosaic),
@@ -132,6 +133,8 @@ def main() -> int:
     parser.add_argument('--max-flight-km', type=float, default=0.0,
                         help='split into sorties of at most this (large mosaics need it: '
                         'a flight holds at most the bridge\'s max_items)')
+    parser.add_argument('--routing-budget-s', type=float, default=3.0,
+                        help="the tsp node's routing_budget_s (0: sorties cut from one tour)")
     args = parser.parse_args()
     print(f'# vlpa mosaic bench: {platform.node()}, {os.cpu_count()} cores, '
           f'load {os.getloadavg()[0]:.1f}; {args.columns} x {args.rows} nano30 tiles, '
@@ -144,7 +147,7 @@ def main() -> int:
         for name, overrides in MODES:
             if args.only in (None, name):
                 rows[name] = run_mode(folder, mosaic, name, overrides,
-                                      args.max_flight_km * 1000.0)
+                                      args.max_flight_km * 1000.0, args.routing_budget_s)
     stages = ('perception', 'ordering', 'refinement', 'mission')
     print('\n| mode | whole plan s | ' + ' | '.join(f'{s} s' for s in stages)
           + ' | targets | obstacles | km | sorties | pointing peak MB | small tile meanwhile s |')
