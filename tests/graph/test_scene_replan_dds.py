@@ -44,10 +44,15 @@ class SceneFlight(Flight):
         self.node.create_subscription(Route, 'route/ordered', self.ordered.append, LATCHED)
 
     def wait_for_tsp(self) -> None:
-        """Until the mission node's two subscriptions and the tsp node's take scenes: one
-        published then is live to all of them."""
-        self.wait_for(lambda: self.node.count_subscribers('scene') == 3,
-                      'the tsp node on scene', 90.0)
+        """Until the tsp node takes scenes (it subscribes once it has loaded, or on a new
+        machine compiled, the planner's kernels) and the mission node does: one published then
+        is live to both."""
+        topic = self.node.resolve_topic_name('scene')
+
+        def subscribed():
+            nodes = {info.node_name for info in self.node.get_subscriptions_info_by_topic(topic)}
+            return {'tsp', 'mission'} <= nodes
+        self.wait_for(subscribed, 'the tsp and mission nodes on scene', 180.0)
 
     def on_scene(self, value: bool) -> None:
         self.set_parameter('replan_on_scene', ParameterValue(

@@ -144,14 +144,14 @@ class _Inbox:
         self._node = node
         self._sub = node.create_subscription(msg_type, topic, self.messages.append, LATCHED)
 
-    def wait_for(self, accept, what: str, timeout_s: float = TIMEOUT_S):
-        deadline = time.monotonic() + timeout_s
+    def wait_for(self, accept, what: str):
+        deadline = time.monotonic() + TIMEOUT_S
         while time.monotonic() < deadline:
             for msg in self.messages:
                 if accept(msg):
                     return msg
             rclpy.spin_once(self._node, timeout_sec=0.1)
-        raise AssertionError(f'no {what} within {timeout_s} s')
+        raise AssertionError(f'no {what} within {TIMEOUT_S} s')
 
     def close(self):
         self._node.destroy_subscription(self._sub)
@@ -529,38 +529,3 @@ def test_the_astar_node_refines_on_the_grid_the_ordered_route_carries(nodes):
         assert refined.error.code == ErrorCode.SUCCESS, refined.error.message
         path_px = path_to_pixels(refined.path, GEOREF, home)
         assert _near(path_px, wall, 10.0) != avoided, (mission_id, avoided)
-
-
-def test_a_tile_is_planned_while_an_area_is_being_ordered(nodes):
-    """An area of 1000 targets in sorties takes the tsp node seconds to order; a tile published
-    a second after it is refined first, as the nodes plan missions at once."""
-    node, scene_pub, _procs, _logs = nodes
-    side = 8 * (GEOREF.nw_lat - GEOREF.se_lat), 8 * (GEOREF.se_lon - GEOREF.nw_lon)
-    area = GeoReference(GEOREF.nw_lat, GEOREF.nw_lon, GEOREF.nw_lat - side[0],
-                        GEOREF.nw_lon + side[1], 4096, 4096)
-    points = np.random.default_rng(5).uniform(0.0, 4096.0, (1000, 2))
-    lat, lon = area.pixel_to_latlon(409.6, 409.6)
-    big = Scene(mission_id='area_first', georef=georef_to_msg(area),
-                home=NavSatFix(latitude=lat, longitude=lon, altitude=0.0),
-                targets=[PointedObject(label='building', x=float(x), y=float(y),
-                                       latitude=area.pixel_to_latlon(x, y)[0],
-                                       longitude=area.pixel_to_latlon(x, y)[1], score=1.0)
-                         for x, y in points],
-                options=MissionOptions(altitude_m=100.0, return_home=True,
-                                       max_flight_m=30000.0))
-    big.header.frame_id = 'map'
-    big.error = ErrorCode(code=ErrorCode.SUCCESS, name='SUCCESS')
-    refined = _Inbox(node, Route, 'route/refined')
-    try:
-        scene_pub.publish(big)
-        time.sleep(1.0)
-        scene_pub.publish(_scene('tile_meanwhile', TARGETS, [BLOCK]))
-        tile = refined.wait_for(lambda m: m.mission_id == 'tile_meanwhile', 'the tile')
-        whole = refined.wait_for(lambda m: m.mission_id == 'area_first', 'the area', 120.0)
-        order = [m.mission_id for m in refined.messages]
-    finally:
-        refined.close()
-    assert tile.error.code == ErrorCode.SUCCESS, tile.error.message
-    assert whole.error.code == ErrorCode.SUCCESS, whole.error.message
-    assert len(whole.sortie_starts) > 1 and len(whole.order) == 1000
-    assert order.index('tile_meanwhile') < order.index('area_first'), order

@@ -13,7 +13,6 @@ orbits); one over the limit is cut into more sorties in its order, so none flies
 """
 import time
 
-from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
 from rcl_interfaces.msg import ParameterDescriptor
 from nav_msgs.msg import OccupancyGrid, Path
@@ -29,9 +28,8 @@ from vlpa_planning.errors import PlanningError
 from vlpa_planning.markers import route_markers
 from vlpa_planning.orbits import fit_route_orbits
 from vlpa_planning.planner import plan_leg, refine_route, refine_sorties, warm_up
-from vlpa_planning.ros_common import (LATCHED, MISSIONS_AT_ONCE, PipelineSubscription,
-                                      declare_grid_parameters, declare_orbit_parameter,
-                                      frame_of, spin, stage_error)
+from vlpa_planning.ros_common import (LATCHED, PipelineSubscription, declare_grid_parameters,
+                                      declare_orbit_parameter, frame_of, spin, stage_error)
 
 
 def occupancy_msg(grid, home_px, stamp) -> OccupancyGrid:
@@ -60,9 +58,7 @@ class AstarNode(Node):
         declare_orbit_parameter(self)
         self._latest = None  # (route, planning frame, georef) of the last mission, for plan_path
         # the input before the outputs: a client that sees them and publishes is live input
-        # missions at once (MISSIONS_AT_ONCE), those of one mission one after the other
-        self._input = PipelineSubscription(self, Route, 'route/ordered', self._on_ordered,
-                                           callback_group=ReentrantCallbackGroup())
+        self._input = PipelineSubscription(self, Route, 'route/ordered', self._on_ordered)
         self._route_pub = self.create_publisher(Route, 'route/refined', LATCHED)
         self._path_pub = self.create_publisher(Path, 'path', LATCHED)
         self._grid_pub = self.create_publisher(OccupancyGrid, 'grid', LATCHED)
@@ -161,7 +157,7 @@ class AstarNode(Node):
 
 
 def main(args=None):
-    spin(AstarNode, args, threads=MISSIONS_AT_ONCE)
+    spin(AstarNode, args)
 
 
 if __name__ == '__main__':

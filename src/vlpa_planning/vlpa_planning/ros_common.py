@@ -29,10 +29,6 @@ LATCHED = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
 
 
 _KEEP_SOURCES = 256
-# The tsp and astar nodes plan this many missions at once, one per executor thread (their
-# services and timers take turns on the same threads), so a tile is not held up behind an
-# area's ordering.
-MISSIONS_AT_ONCE = 2
 
 
 class PipelineSubscription:
@@ -44,7 +40,6 @@ class PipelineSubscription:
         self._node = node
         self._callback = callback
         self._lock = threading.Lock()
-        self._working: dict[str, tuple[threading.Lock, int]] = {}  # mission id -> (lock, users)
         self._gate = InFlightGate(time.time_ns())
         self._sources: dict[str, int] = {}  # mission id -> its latest message's timestamp
         # The same callback group as the input, so a released message never runs beside it.
@@ -90,29 +85,10 @@ class PipelineSubscription:
                     doing = 'resuming' if verdict.reason.startswith('latched') else 'working on it'
                     self._node.get_logger().info(f'mission {verdict.mission_id}: {doing} '
                                                  f'({verdict.reason})')
-                with self._one_at_a_time(verdict.mission_id):
-                    self._callback(verdict.item)
+                self._callback(verdict.item)
             else:
                 self._node.get_logger().info(f'mission {verdict.mission_id}: not worked on: '
                                              f'{verdict.reason}')
-
-    @contextlib.contextmanager
-    def _one_at_a_time(self, mission_id: str):
-        """Messages of one mission run one after the other (in a reentrant callback group,
-        those of different missions may run at once)."""
-        with self._lock:
-            lock, users = self._working.get(mission_id, (threading.Lock(), 0))
-            self._working[mission_id] = (lock, users + 1)
-        try:
-            with lock:
-                yield
-        finally:
-            with self._lock:
-                lock, users = self._working[mission_id]
-                if users == 1:
-                    del self._working[mission_id]
-                else:
-                    self._working[mission_id] = (lock, users - 1)
 
 
 def spin(node_class, args=None, threads: int = 1) -> None:

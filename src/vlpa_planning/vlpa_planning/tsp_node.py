@@ -10,7 +10,6 @@ flights from home each within it (vlpa_planning.sorties), and the route is close
 """
 import time
 
-from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
 from vlpa_interfaces.msg import ErrorCode, Route, Scene
@@ -19,9 +18,8 @@ from vlpa_interfaces.srv import OrderWaypoints
 from vlpa_planning.conversions import (error, fill_route_geometry, flight_limit, georef_from_msg,
                                        returns_home, route_from, visit_length)
 from vlpa_planning.planner import order_sorties, order_targets, warm_up
-from vlpa_planning.ros_common import (LATCHED, MISSIONS_AT_ONCE, PipelineSubscription,
-                                      declare_grid_parameters, frame_msg, frame_of, spin,
-                                      stage_error)
+from vlpa_planning.ros_common import (LATCHED, PipelineSubscription, declare_grid_parameters,
+                                      frame_msg, frame_of, spin, stage_error)
 from vlpa_planning.sorties import ROUTING_BUDGET_S
 
 
@@ -47,9 +45,7 @@ class TspNode(Node):
                         'gives the same sorties; 0: the cut tour alone)',
             floating_point_range=[FloatingPointRange(from_value=0.0, to_value=600.0)]))
         # the input before the outputs: a client that sees them and publishes is live input
-        # missions at once (MISSIONS_AT_ONCE), those of one mission one after the other
-        self._input = PipelineSubscription(self, Scene, 'scene', self._on_scene,
-                                           callback_group=ReentrantCallbackGroup())
+        self._input = PipelineSubscription(self, Scene, 'scene', self._on_scene)
         self._pub = self.create_publisher(Route, 'route/ordered', LATCHED)
         self.create_service(OrderWaypoints, 'order_waypoints', self._on_order)
 
@@ -130,7 +126,7 @@ def _parts(order, starts):
 
 
 def main(args=None):
-    spin(TspNode, args, threads=MISSIONS_AT_ONCE)
+    spin(TspNode, args)
 
 
 if __name__ == '__main__':
