@@ -206,8 +206,10 @@ def _child(conn, *args):
 
 def run_once(size: int, n: int, seed: int, neighbours, budget_s: float,
              reference_s: float = 0.0) -> dict:
-    """One `_plan` in a forked process (its own peak RSS, in GiB, and no shared caches)."""
-    ctx = multiprocessing.get_context('fork')
+    """One `_plan` in a process of its own (its own peak RSS, in GiB, and no shared caches),
+    forked from a fresh server: a fork of the caller would inherit its ROS objects (a test
+    process's), which the child's garbage collector then finalises, and rclpy crashes there."""
+    ctx = multiprocessing.get_context('forkserver')
     parent, child = ctx.Pipe(duplex=False)
     proc = ctx.Process(target=_child,
                        args=(child, size, n, seed, neighbours, budget_s, reference_s))
