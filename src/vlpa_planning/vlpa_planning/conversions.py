@@ -231,7 +231,7 @@ def grid_to_msg(frame: PlanningFrame, safety_margin_m: float,
                         occupied=np.packbits(grid.occupied, axis=None).tobytes())
 
 
-def frame_from_msg(msg: PlanningGrid, metres_per_px, note: str = '') -> PlanningFrame:
+def frame_from_msg(msg: PlanningGrid, metres_per_px) -> PlanningFrame:
     """The PlanningFrame a PlanningGrid carries (metres_per_px: its georef's); INVALID_INPUT
     when its cells do not fit its sizes."""
     cells = int(msg.rows) * int(msg.cols)
@@ -242,7 +242,7 @@ def frame_from_msg(msg: PlanningGrid, metres_per_px, note: str = '') -> Planning
     occupied = np.unpackbits(packed, count=cells).reshape(msg.rows, msg.cols).astype(bool)
     grid = ObstacleGrid(occupied, float(msg.cell_px), int(msg.width_px), int(msg.height_px),
                         tuple(float(v) for v in metres_per_px))
-    return PlanningFrame(grid, float(msg.offset_x_px), float(msg.offset_y_px), note)
+    return PlanningFrame(grid, float(msg.offset_x_px), float(msg.offset_y_px))
 
 
 def pixel_path_length_m(points_px, georef: AnyGeoReference) -> float:
