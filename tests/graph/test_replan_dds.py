@@ -248,6 +248,27 @@ def new_mission_event(vehicle, count_before: int) -> dict:
     raise AssertionError('the vehicle took no new mission')
 
 
+def assert_flies_around_the_wall(vehicle, count_before: int) -> None:
+    """The vehicle took a new mission, never cleared: row 2 where the vehicle was, home at its
+    end, no line across the wall, target 0 (done) left out and each other target once."""
+    taken = new_mission_event(vehicle, count_before)
+    assert taken['result'] == 'SUCCESS'
+    items = taken['items']
+    assert items[1]['command'] == WAYPOINT   # row 2: where the vehicle was
+    assert GEOREF.latlon_to_pixel(items[1]['x'] / 1e7, items[1]['y'] / 1e7) == \
+        pytest.approx(VEHICLE_PX, abs=0.05)
+    lines = flown_lines(items)
+    assert lines[-1][1] == HOME_PX
+    crossing = [line for line in lines if crosses(*line, WALL_PX)]
+    assert not crossing, crossing
+    positions = [GEOREF.latlon_to_pixel(i['x'] / 1e7, i['y'] / 1e7) for i in items
+                 if i['command'] == WAYPOINT]
+    for k, target in enumerate(TARGETS_PX):
+        visits = sum(math.dist(p, target) < 0.05 for p in positions)
+        assert visits == (0 if k == 0 else 1), (k, visits)
+    assert not [e for e in vehicle.events if e['event'] == 'clear']
+
+
 def missions_taken(vehicle) -> int:
     return len([e for e in vehicle.events if e['event'] == 'mission'])
 
@@ -304,22 +325,7 @@ def test_in_flight_an_obstacle_re_plans_the_targets_left_onto_the_vehicle(flight
     assert new_id and new_id != survey
     flight.status(new_id, MissionStatus.STATE_UPLOADED)
 
-    taken = new_mission_event(flight.vehicle, before)
-    assert taken['result'] == 'SUCCESS'
-    items = taken['items']
-    assert items[1]['command'] == WAYPOINT   # row 2: where the vehicle was
-    assert GEOREF.latlon_to_pixel(items[1]['x'] / 1e7, items[1]['y'] / 1e7) == \
-        pytest.approx(VEHICLE_PX, abs=0.05)
-    lines = flown_lines(items)
-    assert lines[-1][1] == HOME_PX
-    crossing = [line for line in lines if crosses(*line, WALL_PX)]
-    assert not crossing, crossing
-    positions = [GEOREF.latlon_to_pixel(i['x'] / 1e7, i['y'] / 1e7) for i in items
-                 if i['command'] == WAYPOINT]
-    for k, target in enumerate(TARGETS_PX):
-        visits = sum(math.dist(p, target) < 0.05 for p in positions)
-        assert visits == (0 if k == 0 else 1), (k, visits)
-    assert not [e for e in flight.vehicle.events if e['event'] == 'clear']
+    assert_flies_around_the_wall(flight.vehicle, before)
     # PX4 numbers items from 0: row 2 is seq 1
     flight.vehicle.wait_for('current', where=lambda e: e['seq'] == 1)
     flight.wait_for(lambda: any(p.mission_id == new_id and p.current_seq == 2

@@ -7,7 +7,6 @@ replan_confirm its re-plan is only written. A new target buried in the new obsta
 keep the vehicle from flying around it. The tsp node never plans such a scene from home.
 
 One graph and vehicle for the module; each test flies a mission of its own from the start."""
-import math
 import subprocess
 import sys
 import time
@@ -20,9 +19,9 @@ from vlpa_interfaces.msg import MissionStatus, Route, Scene
 from vlpa_planning.conversions import error, pointed_object
 from vlpa_planning.ros_common import LATCHED
 
-from graph.test_replan_dds import (GEOREF, HOME_PX, TARGETS_PX, VEHICLE_PX, WALL_PX, WAYPOINT,
-                                   Flight, crosses, flown_lines, make_route, mission_name,
-                                   missions_taken, new_mission_event)
+from graph.test_replan_dds import (GEOREF, TARGETS_PX, WALL_PX, Flight,
+                                   assert_flies_around_the_wall, crosses, flown_lines,
+                                   make_route, mission_name, missions_taken, new_mission_event)
 
 NEW_TARGET_PX = (250.0, 250.0)
 TSP_GRACE_S = 3.0   # the tsp node runs a scene no mission claims after 2 s
@@ -116,21 +115,7 @@ def test_a_scene_with_an_obstacle_ahead_re_plans_the_flight_around_it(flight):
     flight.status(new.mission_id, MissionStatus.STATE_UPLOADED)
     flight.logged('mission', f'mission {survey}: re-planned on the new scene as '
                              f'{new.mission_id}')
-    taken = new_mission_event(flight.vehicle, before)
-    assert taken['result'] == 'SUCCESS'
-    items = taken['items']
-    assert GEOREF.latlon_to_pixel(items[1]['x'] / 1e7, items[1]['y'] / 1e7) == \
-        pytest.approx(VEHICLE_PX, abs=0.05), 'row 2: where the vehicle was'
-    lines = flown_lines(items)
-    assert lines[-1][1] == HOME_PX
-    crossing = [line for line in lines if crosses(*line, WALL_PX)]
-    assert not crossing, crossing
-    positions = [GEOREF.latlon_to_pixel(i['x'] / 1e7, i['y'] / 1e7) for i in items
-                 if i['command'] == WAYPOINT]
-    for k, target in enumerate(TARGETS_PX):
-        visits = sum(math.dist(p, target) < 0.05 for p in positions)
-        assert visits == (0 if k == 0 else 1), (k, visits)
-    assert not [e for e in flight.vehicle.events if e['event'] == 'clear']
+    assert_flies_around_the_wall(flight.vehicle, before)
     flight.vehicle.wait_for('current', where=lambda e: e['seq'] == 1)
     flight.wait_for(lambda: any(p.mission_id == new.mission_id for p in flight.progress),
                     'progress of the new mission')
