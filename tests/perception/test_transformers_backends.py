@@ -7,6 +7,8 @@ Random weights produce gibberish, so a LogitsProcessor forces a known reply; the
 that generate -> decode -> parse -> pixels gives the expected points.
 """
 import json
+import threading
+import time
 
 import numpy as np
 import pytest
@@ -63,6 +65,7 @@ def _save_tiny_qwen(folder, family):
     from transformers.models.qwen2_vl.image_processing_pil_qwen2_vl import (
         Qwen2VLImageProcessorPil)
     from vlpa_perception.pointing.hf import processor_without_video
+    torch.manual_seed(0)
     tokenizer = _tokenizer()
     ids = {t: tokenizer.convert_tokens_to_ids(t) for t in SPECIAL}
     text = dict(vocab_size=len(tokenizer), hidden_size=32, intermediate_size=64,
@@ -111,7 +114,8 @@ def tiny_qwen(request, tmp_path_factory):
 
 
 def _forced(backend, tokenizer, reply):
-    """Make the backend's generate emit `reply` (a LogitsProcessor told the prompt length)."""
+    """Make the backend's generate emit `reply` in every row (a LogitsProcessor told the
+    prompt length, one for the left-padded batch)."""
     answer = tokenizer.encode(reply, add_special_tokens=False) + [tokenizer.eos_token_id]
     original = type(backend)._generate
 
@@ -189,3 +193,76 @@ def test_bad_parameters():
     with pytest.raises(PerceptionError) as info:
         make_backend('qwen_vl', model_path='x', output='mask')
     assert info.value.code == PerceptionCode.INVALID_INPUT
+
+
+def _images(count, shape=(64, 96, 3)):
+    rng = np.random.default_rng(7)
+    return [rng.integers(0, 255, shape, dtype=np.uint8) for _ in range(count)]
+
+
+def test_a_batch_replies_as_its_prompts_alone(tiny_qwen, monkeypatch):
+    """Left-padded batches give each row the reply it gets alone: random weights, nothing
+    forced, greedy; windows of two sizes so that their prompts differ in length. The weights
+    are scaled up 5x, since at their initial scale every input gets the same reply (and
+    right padding, or rows out of order, would then go unseen)."""
+    monkeypatch.setenv('HF_HUB_OFFLINE', '1')
+    _, folder, _ = tiny_qwen
+    alone = make_backend('qwen_vl', model_path=str(folder), max_new_tokens=12, batch_size=1)
+    batched = make_backend('qwen_vl', model_path=str(folder), max_new_tokens=12, batch_size=8)
+    for backend in (alone, batched):
+        backend.load()
+        with torch.no_grad():
+            for weights in backend.model.parameters():
+                weights.mul_(5.0)
+    requests = [(image, alone.prompt_for(label)) for image in
+                _images(2) + _images(1, (96, 64, 3)) for label in ('building', 'water')]
+    one_by_one = [alone._generate_batch([request])[0] for request in requests]
+    together = batched._generate_batch(requests)
+    assert len({r.text for r in one_by_one}) >= 4  # rows differ: order and padding show
+    assert together == one_by_one
+
+
+def test_windows_in_flight_share_batches(tiny_qwen, monkeypatch):
+    """Four windows pointed at from four threads: the first runs alone, the other three,
+    queued while it generates, run as one batch; each gets its own points."""
+    monkeypatch.setenv('HF_HUB_OFFLINE', '1')
+    family, folder, tokenizer = tiny_qwen
+    backend = make_backend('qwen_vl', model_path=str(folder), max_new_tokens=64, batch_size=8)
+    backend.load()
+    _forced(backend, tokenizer, '[{"point_2d": [500, 500]}]' if family == 'qwen3' else
+            '[{"point_2d": [14, 14]}]')
+    forced = backend._generate
+    calls = []
+    first = threading.Event()
+
+    def generate(inputs):
+        if not first.is_set():  # hold the first batch until the other windows are queued
+            first.set()
+            deadline = time.monotonic() + 30
+            while backend.batcher.queued < 3 and time.monotonic() < deadline:
+                time.sleep(0.01)
+        calls.append(inputs['input_ids'].shape[0])
+        return forced(inputs)
+    backend._generate = generate
+    results = [None] * 4
+    images = _images(4)
+
+    def point(k):
+        results[k] = backend.point(images[k], ['building'])
+    threads = [threading.Thread(target=point, args=(k,)) for k in range(4)]
+    threads[0].start()
+    assert first.wait(30)
+    for thread in threads[1:]:
+        thread.start()
+    for thread in threads:
+        thread.join(60)
+    assert calls == [1, 3]
+    assert backend.batcher.batches == 2 and backend.batcher.largest_batch == 3
+    assert all(len(found) == 1 and found[0].label == 'building' for found in results)
+
+
+def test_bad_batch_size():
+    for size in (0, -1, 2.5):
+        with pytest.raises(PerceptionError) as info:
+            make_backend('qwen_vl', model_path='x', batch_size=size)
+        assert info.value.code == PerceptionCode.INVALID_INPUT

@@ -32,10 +32,13 @@
     default_altitude_m: 100.0
     orbit_radius_m: 30.0
     # Areas are pointed at in windows: 0 / -1 take the backend's (classical: 1024 px of its
-    # 1.5 m/px grid, overlapping by 192). More workers for a remote server serving in parallel.
+    # 1.5 m/px grid, overlapping by 192). More workers for a remote server serving in parallel,
+    # or for a local VLM on a GPU, which generates the prompts of the windows in flight
+    # together, batch_size at most.
     window_px: 0
     window_overlap_px: -1
     window_workers: 1
+    batch_size: 8
     max_area_px: 1073741824   # largest GeoTIFF (1 Gpx); JPEG/PNG: 8192 px a side
     # Images are read only under these (read at start; `vlpa up --image-root DIR` sets them).
     # Unset: [/], anywhere.

@@ -64,7 +64,10 @@ _PARAMS = (
      'is seen whole where it reaches less than half of it from its point; at most half a '
      'window; -1: the backend\'s'),
     ('window_workers', 1, 'Windows pointed at at once, of one request or of several (more for '
-     'a remote inference server that serves requests in parallel)'),
+     'a remote inference server that serves requests in parallel, or a local VLM on a GPU that '
+     'batches them)'),
+    ('batch_size', 8, 'Prompts a local VLM (qwen_vl, molmo) generates in one batch: one per '
+     'label of each window in flight (window_workers), at most this many'),
     ('max_area_px', MAX_AREA_PX, 'Largest GeoTIFF, in pixels, a request may name; larger '
      'ones are refused (BAD_IMAGE). JPEG, PNG: at most 8192 px a side'),
 )
@@ -84,6 +87,8 @@ def _backend_params(node: Node) -> dict:
               'trust_remote_code': get('trust_remote_code').value}
     if name in ('grounding_dino', 'owlv2') and get('detector_threshold').value >= 0.0:
         params['threshold'] = get('detector_threshold').value
+    if name in ('qwen_vl', 'molmo'):
+        params['batch_size'] = get('batch_size').value
     return params
 
 
@@ -146,9 +151,11 @@ NO_IMAGERY = 'no imagery'   # the obstacle label of an image's areas without dat
 # image_roots too, so that no DDS peer can widen what the node reads.
 _READ_AT_START = {'backend', 'model', 'device', 'dtype', 'load_in_4bit', 'allow_download',
                   'trust_remote_code', 'remote_url', 'remote_reply_format', 'detector_threshold',
-                  'instruction_parser', 'instruction_model', 'image_roots', 'window_workers'}
+                  'instruction_parser', 'instruction_model', 'image_roots', 'window_workers',
+                  'batch_size'}
 _PROGRESS_QOS = 10
 _RANGES = {'window_workers': IntegerRange(from_value=1, to_value=64),
+           'batch_size': IntegerRange(from_value=1, to_value=256),
            'window_px': IntegerRange(from_value=0, to_value=1 << 16),
            'window_overlap_px': IntegerRange(from_value=-1, to_value=1 << 12)}
 MIN_WINDOW_PX = 64

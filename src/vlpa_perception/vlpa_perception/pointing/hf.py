@@ -5,6 +5,8 @@ downloaded unless ``allow_download=True`` and ``HF_HUB_OFFLINE`` is not set. ``d
 torch device ('cpu', 'cuda', 'cuda:1'); ``dtype`` 'auto', 'float32', 'float16' or 'bfloat16';
 ``load_in_4bit`` quantises linear layers to NF4 with bitsandbytes (placed by ``device_map``).
 ``generation_kwargs`` go to ``generate`` as they are (e.g. ``num_beams``, ``logits_processor``).
+A VLM generates the prompts of the windows in flight together, ``batch_size`` at most
+(vlpa_perception.pointing.batching), left-padded so that every row's reply starts at one column.
 """
 import importlib.util
 import json
@@ -12,12 +14,14 @@ import logging
 import os
 from pathlib import Path
 import time
+from typing import NamedTuple
 
 import numpy as np
 
 from ..errors import PerceptionCode, PerceptionError
 from ..labels import LABELS
 from .base import PointingBackend
+from .batching import Batcher
 
 _LOG = logging.getLogger(__name__)
 _DTYPES = ('auto', 'float32', 'float16', 'bfloat16')
@@ -140,16 +144,39 @@ class TransformersBackend(PretrainedLoading, PointingBackend):
         return self.prompt_template.format(noun=LABELS[label].prompt_noun)
 
 
+class Reply(NamedTuple):
+    """A VLM's decoded reply to one prompt, and the patch grid (t, h, w) its image was seen at
+    where the processor gives one (Qwen-VL's ``image_grid_thw``)."""
+
+    text: str
+    grid: tuple[int, int, int] | None
+
+
 class TransformersVLMBackend(TransformersBackend):
-    """Base of the generative VLM backends: prompt, generate, decode."""
+    """Base of the generative VLM backends: prompt, generate in batches, decode."""
 
     default_prompt = 'Point to all {noun}.'
 
     def __init__(self, model_path: str = '', max_new_tokens: int = 512,
-                 generation_kwargs: dict | None = None, **kwargs):
+                 generation_kwargs: dict | None = None, batch_size: int = 8, **kwargs):
         super().__init__(model_path, **kwargs)
+        if not isinstance(batch_size, int) or batch_size < 1:
+            raise PerceptionError(PerceptionCode.INVALID_INPUT,
+                                  f'batch_size must be a positive integer, got {batch_size!r}')
         self.max_new_tokens = int(max_new_tokens)
         self.generation_kwargs = dict(generation_kwargs or {})
+        self.batcher = Batcher(self._generate_batch, batch_size)
+
+    def _replies(self, image_rgb: np.ndarray, prompts: list[str]) -> list[Reply]:
+        """The model's reply to each prompt about `image_rgb`, in batches shared with the
+        other windows in flight."""
+        return self.batcher.submit([(image_rgb, prompt) for prompt in prompts])
+
+    def _generate_batch(self, requests: list[tuple[np.ndarray, str]]) -> list[Reply]:
+        inputs = self._chat_inputs(requests)
+        grids = inputs.get('image_grid_thw')
+        return [Reply(text, None if grids is None else tuple(grids[k].tolist()))
+                for k, text in enumerate(self._generate(inputs))]
 
     def _load_processor(self):
         from transformers import AutoProcessor
@@ -157,14 +184,18 @@ class TransformersVLMBackend(TransformersBackend):
                   'trust_remote_code': self.trust_remote_code}
         try:
             processor = AutoProcessor.from_pretrained(self.model_path, **kwargs)
-            if hasattr(processor, 'image_processor'):
-                return processor
             problem = f'it gave a {type(processor).__name__}, not a multimodal processor'
         except (ImportError, AttributeError, TypeError, ValueError) as exc:
-            problem = str(exc)
-        _LOG.warning('%s: AutoProcessor failed (%s); building an image-only processor',
-                     self.name, problem)
-        return self._image_only_processor(kwargs)
+            processor, problem = None, str(exc)
+        if not hasattr(processor, 'image_processor'):
+            _LOG.warning('%s: AutoProcessor failed (%s); building an image-only processor',
+                         self.name, problem)
+            processor = self._image_only_processor(kwargs)
+        tokenizer = processor.tokenizer
+        tokenizer.padding_side = 'left'
+        if tokenizer.pad_token is None:
+            tokenizer.pad_token = tokenizer.eos_token
+        return processor
 
     def _image_only_processor(self, kwargs):
         import transformers
@@ -183,21 +214,26 @@ class TransformersVLMBackend(TransformersBackend):
             image_processor=image_processor, tokenizer=tokenizer,
             chat_template=getattr(tokenizer, 'chat_template', None))
 
-    def _chat_inputs(self, image_rgb: np.ndarray, prompt: str):
+    def _chat_inputs(self, requests: list[tuple[np.ndarray, str]]):
+        """The processor's batch of (image, prompt) chats, left-padded, on the model's device."""
         from PIL import Image
-        image = Image.fromarray(image_rgb)
-        messages = [{'role': 'user', 'content': [{'type': 'image', 'image': image},
-                                                 {'type': 'text', 'text': prompt}]}]
-        text = self.processor.apply_chat_template(messages, add_generation_prompt=True,
-                                                  tokenize=False)
-        return self.processor(images=[image], text=[text], return_tensors='pt').to(
-            self.model.device)
+        images, texts = [], []
+        for image_rgb, prompt in requests:
+            image = Image.fromarray(image_rgb)
+            messages = [{'role': 'user', 'content': [{'type': 'image', 'image': image},
+                                                     {'type': 'text', 'text': prompt}]}]
+            images.append(image)
+            texts.append(self.processor.apply_chat_template(
+                messages, add_generation_prompt=True, tokenize=False))
+        return self.processor(images=images, text=texts, padding=True,
+                              return_tensors='pt').to(self.model.device)
 
-    def _generate(self, inputs) -> str:
+    def _generate(self, inputs) -> list[str]:
+        """Each row's reply: greedy unless `generation_kwargs` say otherwise."""
         import torch
         kwargs = {'max_new_tokens': self.max_new_tokens, 'do_sample': False,
                   **self.generation_kwargs}
         with torch.inference_mode():
             output = self.model.generate(**inputs, **kwargs)
-        new_tokens = output[0, inputs['input_ids'].shape[1]:]
-        return self.processor.tokenizer.decode(new_tokens, skip_special_tokens=True)
+        return self.processor.tokenizer.batch_decode(output[:, inputs['input_ids'].shape[1]:],
+                                                     skip_special_tokens=True)

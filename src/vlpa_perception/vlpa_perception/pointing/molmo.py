@@ -4,7 +4,8 @@
   ``coords`` format or Molmo's ``<point(s)>`` tags, both parsed.
 * Molmo-7B-O and other Molmo v1 checkpoints: hub remote code (``trust_remote_code=True``, on the
   transformers versions that code supports, 4.46-4.53); its ``processor.process`` and
-  ``model.generate_from_batch`` are used when the loaded model has them.
+  ``model.generate_from_batch`` are used when the loaded model has them, one prompt at a time
+  (that code's batching is its own); native checkpoints generate in batches.
 
 Replies give percent (v1) or per-mille (v2) coordinates of the original image; no score.
 """
@@ -31,9 +32,7 @@ class MolmoBackend(TransformersVLMBackend):
             self.model = self._from_pretrained(AutoModelForImageTextToText)
         self.processor = self._load_processor()
 
-    def _reply(self, image_rgb: np.ndarray, prompt: str) -> str:
-        if not hasattr(self.model, 'generate_from_batch'):
-            return self._generate(self._chat_inputs(image_rgb, prompt))
+    def _reply_v1(self, image_rgb: np.ndarray, prompt: str) -> str:
         from PIL import Image
         from transformers import GenerationConfig
         inputs = self.processor.process(images=[Image.fromarray(image_rgb)], text=prompt)
@@ -49,9 +48,13 @@ class MolmoBackend(TransformersVLMBackend):
                metres_per_px: float | None) -> list[PointedObject]:
         height, width = image_rgb.shape[:2]
         found = []
-        for label in labels:
-            parsed = parse_molmo_points(self._reply(image_rgb, self.prompt_for(label)),
-                                        width, height)
+        prompts = [self.prompt_for(label) for label in labels]
+        if hasattr(self.model, 'generate_from_batch'):  # v1 remote code: one prompt at a time
+            texts = [self._reply_v1(image_rgb, prompt) for prompt in prompts]
+        else:
+            texts = [reply.text for reply in self._replies(image_rgb, prompts)]
+        for label, text in zip(labels, texts):
+            parsed = parse_molmo_points(text, width, height)
             for reason in parsed.rejected:
                 unused.append(f'{label}: ignored part of the reply: {reason}')
             found += [PointedObject(label, p.x, p.y, 1.0) for p in parsed.points]

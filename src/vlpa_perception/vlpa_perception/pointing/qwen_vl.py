@@ -48,16 +48,15 @@ class QwenVLBackend(TransformersVLMBackend):
                metres_per_px: float | None) -> list[PointedObject]:
         height, width = image_rgb.shape[:2]
         found = []
-        for label in labels:
-            inputs = self._chat_inputs(image_rgb, self.prompt_for(label))
-            text = self._generate(inputs)
+        replies = self._replies(image_rgb, [self.prompt_for(label) for label in labels])
+        for label, reply in zip(labels, replies):
             if self.relative_coords:
                 space = (1000.0, 1000.0)
             else:
-                _, grid_h, grid_w = inputs['image_grid_thw'][0].tolist()
+                _, grid_h, grid_w = reply.grid
                 patch = self.processor.image_processor.patch_size
                 space = (float(grid_w * patch), float(grid_h * patch))
-            parsed = parse_qwen_points(text, width, height, space)
+            parsed = parse_qwen_points(reply.text, width, height, space)
             for reason in parsed.rejected:
                 unused.append(f'{label}: ignored part of the reply: {reason}')
             for point in parsed.points:
