@@ -9,7 +9,7 @@ from pyproj import Proj
 from raster_helpers import DEGREES_PER_PX, NW, UTM16N, WGS84, geotiff_transform, pyproj_latlon
 from vlpa_planning.errors import PlanningCode, PlanningError
 from vlpa_planning.geo import (AffineGeoReference, GeoReference, corner_mismatch_px,
-                               geodesic_distance_m)
+                               geodesic_distance_m, scale_spread)
 
 RNG = np.random.default_rng(7)
 PIXELS = RNG.uniform(-50.0, 650.0, size=(200, 2))  # on the tile and somewhat beyond
@@ -107,3 +107,20 @@ def test_bad_references_are_invalid_input(crs, transform, size, says):
     with pytest.raises(PlanningError) as caught:
         AffineGeoReference(crs, transform, *size)
     assert caught.value.code == PlanningCode.INVALID_INPUT and says in caught.value.message
+
+
+@pytest.mark.parametrize('crs', [UTM16N, WGS84])
+def test_scale_spread_bounds_the_grid_lengths_error(crs):
+    """Lengths at the image centre's pixel size are within scale_spread of the geodesics,
+    anywhere on an 8192 px (12 km) area; in lat/lon that error is 50x UTM's."""
+    georef = AffineGeoReference(crs, geotiff_transform(crs), 8192, 8192)
+    spread = scale_spread(georef)
+    mx, my = georef.metres_per_pixel()
+    ends = RNG.uniform(0.0, 8192.0, size=(300, 2, 2))
+    errors = [abs(math.hypot((b[0] - a[0]) * mx, (b[1] - a[1]) * my)
+                  / geodesic_distance_m(*georef.pixel_to_latlon(*a),
+                                        *georef.pixel_to_latlon(*b)) - 1.0)
+              for a, b in ends]
+    assert max(errors) <= spread * 1.01
+    assert max(errors) > 0.3 * spread  # a bound, not a number far above the error
+    assert (spread < 1e-4) == (crs == UTM16N)

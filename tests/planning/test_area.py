@@ -123,7 +123,7 @@ def test_small_inputs_keep_the_dense_exact_matrix():
     assert (len(pts) + 1) * grid.occupied.size <= planner.DENSE_MAX_WORK
     dist, exact = planner.estimate_distances(search, [(51.2, 51.2)] + pts)
     assert exact.all()
-    assert dist is planner.distance_matrix(search, [(51.2, 51.2)] + pts)
+    assert np.array_equal(dist, planner.distance_matrix(search, [(51.2, 51.2)] + pts))
     assert planner.order_targets((51.2, 51.2), pts, grid, True) == \
         planner.order_targets((51.2, 51.2), pts, grid, True, neighbours=None)
 
@@ -194,7 +194,7 @@ def test_tight_sorties_keep_their_limit_once_searched(lakes_300):
     first = sorties.plan_sorties(dist, limit)
     for part in first.sorties:
         planner._correct_legs(search, [home] + pts, dist, exact, [0] + [t + 1 for t in part]
-                              + [0], True)
+                              + [0], True, set())
     assert max(sorties.sortie_length(dist, np.zeros(len(pts)), p) for p in first.sorties) > limit
     order = planner.order_sorties(home, pts, grid, limit)
     assert order.code == PlanningCode.SUCCESS and len(order.sortie_starts) > 3

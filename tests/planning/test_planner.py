@@ -59,7 +59,11 @@ def test_order_is_optimal_on_small_obstacle_case_and_deterministic():
     search = planner.search_for(grid)
     d = planner.distance_matrix(search, [HOME] + targets)
     _, best = tsp.brute_force(d, True)
-    assert a.total_length == pytest.approx(best)
+    assert tsp.route_cost(d, a.order, True) == pytest.approx(best)
+    # the legs returned are those refinement flies
+    stops = [HOME] + [a.targets_px[i] for i in a.order] + [HOME]
+    assert a.leg_lengths == pytest.approx([search.astar(p, q).length
+                                           for p, q in zip(stops, stops[1:])])
     # A leg across the big lake is longer than the straight line.
     assert (d > np.array([[grid.ground_distance(p, q) for q in [HOME] + targets]
                           for p in [HOME] + targets]) + 1e-6).any()

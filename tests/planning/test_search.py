@@ -137,6 +137,9 @@ def test_paths_are_collision_free_and_shortening_helps(seed):
         assert_collision_free(grid, raw.points)
         assert_collision_free(grid, short.points)
         assert short.length <= raw.length + 1e-9
+        # one length either way, no longer than the raw path shortened from its start alone
+        assert search.astar(pb, pa).length == pytest.approx(short.length, rel=1e-12)
+        assert short.length <= search.path_length(search.shorten(list(raw.points))) + 1e-9
     assert found > 5
 
 

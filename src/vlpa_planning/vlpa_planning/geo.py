@@ -259,6 +259,27 @@ def _metres_per_degree(lat: float) -> tuple[float, float]:
     return math.radians(1.0) * m, math.radians(1.0) * n * math.cos(math.radians(lat))
 
 
+def scale_spread(georef: AnyGeoReference) -> float:
+    """How far the true ground size of a pixel, east and south, strays anywhere on the image
+    (sampled at its corners, edge middles and centre) from `metres_per_pixel()`, the one size
+    the grid's lengths use, as a fraction: they are within this of the true lengths. UTM over
+    12 km: 2e-5; lat/lon over 12 km north-south at 45 deg: about 1e-3."""
+    w, h = georef.width_px, georef.height_px
+    size = georef.metres_per_pixel()
+    spread = 0.0
+    for fx in (0.0, 0.5, 1.0):
+        for fy in (0.0, 0.5, 1.0):
+            x, y = fx * w, fy * h
+            for axis, (dx, dy) in enumerate(((1.0, 0.0), (0.0, 1.0))):
+                step = 0.01 * (w if dx else h)
+                x0, y0 = min(x, w - step * dx), min(y, h - step * dy)
+                here = geodesic_distance_m(*georef.pixel_to_latlon(x0, y0),
+                                           *georef.pixel_to_latlon(x0 + step * dx,
+                                                                   y0 + step * dy)) / step
+                spread = max(spread, abs(here / size[axis] - 1.0))
+    return spread
+
+
 def geodesic_distance_m(lat1: float, lon1: float, lat2: float, lon2: float) -> float:
     """True WGS-84 geodesic distance, metres."""
     return _GEOD.Inverse(lat1, lon1, lat2, lon2, Geodesic.DISTANCE)['s12']

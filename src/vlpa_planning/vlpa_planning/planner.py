@@ -28,7 +28,7 @@ Point = tuple[float, float]
 
 DENSE_MAX_WORK = 1_000_000  # points x grid cells up to which distances are exact for all pairs
 NEIGHBOURS = 12  # beyond it, exact distances to each point's nearest; straight lengths elsewhere
-REORDER_RISE = 0.005  # re-order once when exact legs make the tour longer than this fraction
+REORDER_RISE = 0.005  # re-order once when flown legs make the tour longer than this fraction
 SPLIT_ROUNDS = 2  # the split on the estimate, and one on chained upper bounds if needed
 
 _last_search = threading.local()  # .search: the GridSearch of this thread's last grid
@@ -197,7 +197,7 @@ def estimate_distances(search: GridSearch, points: Sequence[Point], smooth: bool
     (`GridSearch.neighbour_distances`) where `exact`, elsewhere the straight length, a lower
     bound (inf between unconnected free regions). Points must lie on free cells."""
     if neighbours is None or len(points) * search.grid.occupied.size <= DENSE_MAX_WORK:
-        dist = distance_matrix(search, points, smooth)
+        dist = distance_matrix(search, points, smooth).copy()  # the caller's to correct
         return dist, np.ones(dist.shape, bool)
     pts = np.asarray(points, np.float64)
     ground = pts * np.asarray(search.grid.metres_per_px)
@@ -237,17 +237,21 @@ def _route_nodes(order, closed: bool) -> list[int]:
     return [0] + [i + 1 for i in order] + ([0] if closed else [])
 
 
-def _correct_legs(search: GridSearch, points, dist, exact, nodes, smooth: bool) -> float:
-    """Replaces the lower bounds on the route's legs by their path lengths (as refinement
-    flies them); returns how much longer the route became."""
+def _correct_legs(search: GridSearch, points, dist, exact, nodes, smooth: bool,
+                  flown: set) -> float:
+    """Replaces the lengths of the route's legs not yet in `flown` (pairs a < b) by those of
+    the paths refinement flies (`GridSearch.astar`, one length either way), lower bounds and
+    the distance searches' own path lengths alike, and adds them to `flown`; returns how much
+    longer the route became."""
     rise = 0.0
     for a, b in zip(nodes, nodes[1:]):
-        if not exact[a, b]:
+        if (min(a, b), max(a, b)) not in flown:
             leg = search.astar(points[a], points[b], smooth)
             length = math.inf if leg is None else leg.length
             rise += length - dist[a, b]
             dist[a, b] = dist[b, a] = length
             exact[a, b] = exact[b, a] = True
+            flown.add((min(a, b), max(a, b)))
     return rise
 
 
@@ -260,9 +264,9 @@ def order_targets(home_px, targets_px, grid: ObstacleGrid, closed: bool,
     method: see `tsp.solve` ('auto' is exact up to tsp.EXACT_MAX_TARGETS targets, then the
     reproducible ILS); time_budget_s caps each heuristic search. The lengths are
     `estimate_distances` with `neighbours` (None: exact between all pairs, one grid search per
-    point). Where they hold lower bounds, those on the order's legs are replaced by path
-    lengths, and when that makes the route more than REORDER_RISE longer it is ordered once
-    more on the corrected lengths. The leg lengths returned are path lengths either way.
+    point). The order's legs are then measured as refinement flies them (lower bounds and
+    search lengths alike), and when that makes the route more than REORDER_RISE longer it is
+    ordered once more on the corrected lengths. The leg lengths returned are those flown.
     """
     warnings: list = []
     try:
@@ -274,14 +278,14 @@ def order_targets(home_px, targets_px, grid: ObstacleGrid, closed: bool,
     pts = stops[1:]
     result = tsp.solve(dist, closed, method, time_budget_s)
     capped = result.capped
-    if not exact.all():
-        rise = _correct_legs(search, stops, dist, exact, _route_nodes(result.order, closed),
-                             smooth)
-        if rise > REORDER_RISE * result.cost:
-            result = tsp.solve(dist, closed, method, time_budget_s)
-            capped |= result.capped
-            _correct_legs(search, stops, dist, exact, _route_nodes(result.order, closed),
-                          smooth)
+    flown: set = set()
+    rise = _correct_legs(search, stops, dist, exact, _route_nodes(result.order, closed), smooth,
+                         flown)
+    if rise > REORDER_RISE * result.cost:
+        result = tsp.solve(dist, closed, method, time_budget_s)
+        capped |= result.capped
+        _correct_legs(search, stops, dist, exact, _route_nodes(result.order, closed), smooth,
+                      flown)
     if capped:
         warnings.append(f'TSP search cut by its wall-clock cap ({tsp.CAP_FACTOR:g} x the '
                         f'{time_budget_s} s budget) before its counted work ended; the order may '
@@ -342,6 +346,7 @@ def order_sorties(home_px, targets_px, grid: ObstacleGrid, limit: float, visit_l
     visit = np.zeros(len(pts)) if visit_lengths is None else \
         np.asarray(visit_lengths, np.float64)
     best = None  # (total, flights, capped): the shortest plan, its legs searched
+    flown: set = set()
     for split in range(SPLIT_ROUNDS):
         # again after a plan that had to be cut: on upper bounds where legs are unsearched
         planned = dist if split == 0 else chained(dist, exact)
@@ -353,7 +358,8 @@ def order_sorties(home_px, targets_px, grid: ObstacleGrid, limit: float, visit_l
         over = False
         for parts in (plan.sorties, plan.alternative):
             for part in parts:
-                _correct_legs(search, stops, dist, exact, _route_nodes(part, True), smooth)
+                _correct_legs(search, stops, dist, exact, _route_nodes(part, True), smooth,
+                              flown)
             # a flight over the limit on its searched legs (PyVRP packs them tight on lower
             # bounds) is cut in its order, on those legs and home's (all searched)
             kept = []

@@ -115,6 +115,9 @@ def spin(node_class, args=None, threads: int = 1) -> None:
             executor.spin()
         except (KeyboardInterrupt, ExternalShutdownException):
             pass
+        except Exception:
+            if rclpy.ok():  # else a callback was still publishing when the stop came
+                raise
         finally:
             if executor is not None:
                 executor.shutdown()

@@ -6,7 +6,10 @@ carries (`grid`), so a mission's grid is built once. A mission that returns home
 the return leg (the route is closed) whatever the `tour` parameter, which only chooses the
 ordering objective; `tour: closed` also closes the route of a mission that does not return.
 With a flight limit (options.max_flight_m > 0) the targets are split into sorties, closed
-flights from home each within it (vlpa_planning.sorties), and the route is closed.
+flights from home each within it (vlpa_planning.sorties), and the route is closed. The split
+measures legs on the grid, at the image centre's scale, and the A* node measures them on
+WGS-84: the limit it splits to is less the grid's scale error (`geo.scale_spread`), so that no
+flight goes over the limit as flown.
 """
 import time
 
@@ -17,6 +20,7 @@ from vlpa_interfaces.srv import OrderWaypoints
 
 from vlpa_planning.conversions import (error, fill_route_geometry, flight_limit, georef_from_msg,
                                        returns_home, route_from, visit_length)
+from vlpa_planning.geo import scale_spread
 from vlpa_planning.planner import order_sorties, order_targets, warm_up
 from vlpa_planning.ros_common import (LATCHED, PipelineSubscription, declare_grid_parameters,
                                       frame_msg, frame_of, spin, stage_error)
@@ -78,7 +82,8 @@ class TspNode(Node):
             route.warnings.append(frame.note)
         (home_on_grid,) = frame.on_grid([home_px])
         if limit > 0:
-            result = order_sorties(home_on_grid, frame.on_grid(targets_px), frame.grid, limit,
+            result = order_sorties(home_on_grid, frame.on_grid(targets_px), frame.grid,
+                                   limit / (1.0 + scale_spread(georef)),
                                    [visit_length(scene.options)] * len(targets_px),
                                    time_budget_s=budget,
                                    routing_budget_s=self.get_parameter('routing_budget_s').value)
