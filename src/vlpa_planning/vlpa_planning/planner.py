@@ -345,8 +345,9 @@ def order_sorties(home_px, targets_px, grid: ObstacleGrid, limit: float, visit_l
     pts = tuple(stops[1:])
     visit = np.zeros(len(pts)) if visit_lengths is None else \
         np.asarray(visit_lengths, np.float64)
-    best = None  # (total, flights, capped): the shortest plan, its legs searched
+    best = None  # (total, flights): the shortest plan, its legs searched
     flown: set = set()
+    capped = False  # a round cut by the wall clock may change which plan is shortest
     for split in range(SPLIT_ROUNDS):
         # again after a plan that had to be cut: on upper bounds where legs are unsearched
         planned = dist if split == 0 else chained(dist, exact)
@@ -355,6 +356,7 @@ def order_sorties(home_px, targets_px, grid: ObstacleGrid, limit: float, visit_l
         if plan.code != PlanningCode.SUCCESS:
             return OrderResult(plan.code, plan.message, targets_px=pts,
                                warnings=tuple(warnings))
+        capped |= plan.capped
         over = False
         for parts in (plan.sorties, plan.alternative):
             for part in parts:
@@ -371,10 +373,10 @@ def order_sorties(home_px, targets_px, grid: ObstacleGrid, limit: float, visit_l
                     over |= parts is plan.sorties
             total = sum(sorties.sortie_length(dist, visit, p) for p in kept)
             if kept and (best is None or total < best[0]):
-                best = (total, kept, plan.capped)
+                best = (total, kept)
         if not over:
             break
-    parts, capped = best[1:]
+    parts = best[1]
     if capped:
         warnings.append(f'sortie search cut by its wall-clock cap ({tsp.CAP_FACTOR:g} x its '
                         'budget) before its counted work ended; the sorties may vary with '
