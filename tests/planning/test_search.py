@@ -139,6 +139,7 @@ def test_paths_are_collision_free_and_shortening_helps(seed):
         assert short.length <= raw.length + 1e-9
         # one length either way, no longer than the raw path shortened from its start alone
         assert search.astar(pb, pa).length == pytest.approx(short.length, rel=1e-12)
+        assert search.astar(pb, pa, smooth=False).length == pytest.approx(raw.length, rel=1e-12)
         assert short.length <= search.path_length(search.shorten(list(raw.points))) + 1e-9
     assert found > 5
 

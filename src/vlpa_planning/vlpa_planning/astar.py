@@ -371,12 +371,12 @@ class GridSearch:
     def astar(self, start_px, goal_px, smooth: bool = True):
         """Shortest collision-free path between two free pixel points, or None if unreachable.
 
-        The raw path runs start -> cell centres -> goal. With `smooth` the cell paths found
-        each way (A* breaks its ties by direction) are each shortened from either end, and the
-        shortest of the four is the path (greedy shortening from one end alone was 0.7 % longer
-        on average, up to 6 %, on blocked legs of a synthetic 8192 px area): a leg has one length
-        whichever way it is asked for, so the lengths ordering measures are those flown.
-        The caller checks that both points are on the map and free.
+        A raw path runs start -> cell centres -> goal. The cell paths found each way (A* breaks
+        its ties by direction) are the candidates; with `smooth` each is shortened from either
+        end instead (greedy shortening from one end alone was 0.7 % longer on average, up to
+        6 %, on blocked legs of a synthetic 8192 px area). The shortest candidate is the path:
+        a leg has one length whichever way it is asked for, so the lengths ordering measures
+        are those flown. The caller checks that both points are on the map and free.
         """
         if self.line_clear(start_px, goal_px):
             pts = [tuple(map(float, start_px)), tuple(map(float, goal_px))]
@@ -384,14 +384,13 @@ class GridSearch:
         forward = self._raw_path(start_px, goal_px)
         if forward is None:
             return None
-        if not smooth:
-            return GridPath(tuple(forward), self.path_length(forward))
-        backward = self._raw_path(goal_px, start_px)[::-1]
-        shortened = [self.shorten(p) for p in (forward, backward)] + \
-            [self.shorten(p[::-1])[::-1] for p in (forward, backward)]
-        lengths = [self.path_length(p) for p in shortened]
+        paths = [forward, self._raw_path(goal_px, start_px)[::-1]]
+        if smooth:
+            paths = [self.shorten(p) for p in paths] + \
+                [self.shorten(p[::-1])[::-1] for p in paths]
+        lengths = [self.path_length(p) for p in paths]
         best = int(np.argmin(lengths))
-        return GridPath(tuple(shortened[best]), lengths[best])
+        return GridPath(tuple(paths[best]), lengths[best])
 
     def _raw_path(self, start_px, goal_px):
         """The A* cell path start -> cell centres -> goal, or None if unreachable."""
