@@ -180,7 +180,9 @@ def test_the_vehicle_limit_lowers_the_cap_then_leaves_the_farthest_zones_off():
     flown = [np.array(p, float) for p in ((506, 6), (506, 506), (6, 506))]
 
     def gap(lake):
-        return min(np.min(np.abs(np.cross(b - a, lake - a)) / np.linalg.norm(b - a))
+        def across(u, v):  # the z of the 2-D cross product, each row of v
+            return u[0] * v[:, 1] - u[1] * v[:, 0]
+        return min(np.min(np.abs(across(b - a, lake - a)) / np.linalg.norm(b - a))
                    for a, b in zip(flown, flown[1:]))
 
     def lake_of(zone):
