@@ -782,6 +782,14 @@ def _sparse_graph(d, m, k):
     return start, adj
 
 
+@numba.njit(cache=True, inline='always')
+def _heap_put(heap_node, heap_key, where, i, node, node_key):
+    """Puts `node` with `node_key` at heap slot i, and records where it is."""
+    heap_node[i] = node
+    heap_key[i] = node_key
+    where[node] = i
+
+
 @numba.njit(cache=True)
 def _one_tree(d, start, adj, pi, degree, heap_node, heap_key, where, key, in_tree):
     """Minimum 1-tree under d(i, j) + pi[i] + pi[j]: Prim's spanning tree of nodes 1..m-1 on
@@ -796,9 +804,7 @@ def _one_tree(d, start, adj, pi, degree, heap_node, heap_key, where, key, in_tre
     degree[:] = 0
     link = np.full(m, -1, np.int64)
     size = 1
-    heap_node[0] = 1
-    heap_key[0] = 0.0
-    where[1] = 0
+    _heap_put(heap_node, heap_key, where, 0, 1, 0.0)
     key[1] = 0.0
     total = 0.0
     while size:
@@ -820,13 +826,9 @@ def _one_tree(d, start, adj, pi, degree, heap_node, heap_key, where, key, in_tre
                     c += 1
                 if heap_key[c] >= xk:
                     break
-                heap_node[i] = heap_node[c]
-                heap_key[i] = heap_key[c]
-                where[heap_node[i]] = i
+                _heap_put(heap_node, heap_key, where, i, heap_node[c], heap_key[c])
                 i = c
-            heap_node[i] = xn
-            heap_key[i] = xk
-            where[xn] = i
+            _heap_put(heap_node, heap_key, where, i, xn, xk)
         if link[u] >= 0:
             degree[u] += 1
             degree[link[u]] += 1
@@ -848,13 +850,9 @@ def _one_tree(d, start, adj, pi, degree, heap_node, heap_key, where, key, in_tre
                     par = (i - 1) // 2
                     if heap_key[par] <= w:
                         break
-                    heap_node[i] = heap_node[par]
-                    heap_key[i] = heap_key[par]
-                    where[heap_node[i]] = i
+                    _heap_put(heap_node, heap_key, where, i, heap_node[par], heap_key[par])
                     i = par
-                heap_node[i] = v
-                heap_key[i] = w
-                where[v] = i
+                _heap_put(heap_node, heap_key, where, i, v, w)
     first = second = -1
     for v in range(1, m):
         w = d[0, v] + pi[0] + pi[v]
