@@ -14,8 +14,9 @@ from scipy.spatial import cKDTree
 from sensor_msgs.msg import NavSatFix, NavSatStatus
 from vlpa_interfaces.msg import ErrorCode, PointedObject, Route, Scene
 from vlpa_planning.conversions import (MIN_ORBIT_RADIUS_M, error, fill_route_geometry,
-                                       georef_from_msg, obstacle_grid, planning_frame,
-                                       pointed_object, region_of, route_from, sortie_ranges)
+                                       georef_from_msg, move_targets, obstacle_grid,
+                                       planning_frame, pointed_object, region_of, route_from,
+                                       sortie_ranges)
 from vlpa_planning.errors import PlanningCode, PlanningError
 from vlpa_planning.geo import LocalFrame
 from vlpa_planning.geo_obstacles import contains, outline_latlon
@@ -132,11 +133,7 @@ def _replan(route, new, done, drop, obstacles, position, cell_px, margin_m,
     if result.code != ErrorCode.SUCCESS:
         return
     new.order = [int(i) for i in result.order]
-    for i, planned in zip(new.order, frame.on_tile(result.targets_px)):
-        target = new.targets[i]
-        if (target.x, target.y) != tuple(planned):
-            target.x, target.y = (float(v) for v in planned)
-            target.latitude, target.longitude = georef.pixel_to_latlon(*planned)
+    move_targets(new.targets, new.order, frame.on_tile(result.targets_px), georef)
     fit_route_orbits(new, frame.grid, result.targets_px, min_orbit_radius_m)
     fill_route_geometry(new, [frame.on_tile(leg) for leg in result.legs], georef)
     dropped = sorted(set(drop) - set(done))

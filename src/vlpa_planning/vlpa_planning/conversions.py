@@ -113,6 +113,16 @@ def default_home_pixel(georef: AnyGeoReference) -> tuple[float, float]:
     return 0.1 * georef.width_px, 0.1 * georef.height_px
 
 
+def move_targets(targets, indices, planned_px, georef: AnyGeoReference) -> None:
+    """Puts targets[i] (PointedObject) at its planned tile pixel point, its lat/lon with it,
+    for each i of `indices` whose point the planner moved (out of an obstacle)."""
+    for i, (x, y) in zip(indices, planned_px):
+        target = targets[i]
+        if (target.x, target.y) != (x, y):
+            target.x, target.y = float(x), float(y)
+            target.latitude, target.longitude = georef.pixel_to_latlon(x, y)
+
+
 def pointed_object(label: str, x: float, y: float, georef: AnyGeoReference | None,
                    score: float = 1.0, region=None) -> PointedObject:
     """A PointedObject; lat/lon from the tile when `georef` is given, else 0.

@@ -19,7 +19,7 @@ from vlpa_interfaces.msg import ErrorCode, Route, Scene
 from vlpa_interfaces.srv import OrderWaypoints
 
 from vlpa_planning.conversions import (error, fill_route_geometry, flight_limit, georef_from_msg,
-                                       returns_home, route_from, visit_length)
+                                       move_targets, returns_home, route_from, visit_length)
 from vlpa_planning.geo import scale_spread
 from vlpa_planning.planner import order_sorties, order_targets, warm_up
 from vlpa_planning.ros_common import (LATCHED, PipelineSubscription, declare_grid_parameters,
@@ -96,10 +96,8 @@ class TspNode(Node):
             return
         route.order = [int(i) for i in result.order]
         route.grid = frame_msg(self, frame)
-        for target, planned in zip(route.targets, frame.on_tile(result.targets_px)):
-            if (target.x, target.y) != tuple(planned):
-                target.x, target.y = (float(v) for v in planned)
-                target.latitude, target.longitude = georef.pixel_to_latlon(*planned)
+        move_targets(route.targets, range(len(route.targets)), frame.on_tile(result.targets_px),
+                     georef)
         legs = []
         for part in _parts(route.order, result.sortie_starts):
             stops = [home_px] + [(route.targets[i].x, route.targets[i].y) for i in part] + \
