@@ -68,7 +68,8 @@ def test_callers_queued_during_a_batch_share_the_next_ones_up_to_max_size():
     assert model.batches[0] == [1]
     assert sorted(map(len, model.batches[1:])) == [1, 3]  # 4 queued, at most 3 a batch
     assert sorted(r for b in model.batches for r in b) == [1, 10, 11, 20, 21]
-    assert batcher.batches == 3 and batcher.largest_batch == 3 and batcher.queued == 0
+    assert len(model.batches) == 3 and max(map(len, model.batches)) == 3
+    assert batcher.queued == 0
 
 
 def test_a_failed_batch_fails_its_callers_and_the_next_batch_still_runs():

@@ -256,8 +256,7 @@ def test_windows_in_flight_share_batches(tiny_qwen, monkeypatch):
         thread.start()
     for thread in threads:
         thread.join(60)
-    assert calls == [1, 3]
-    assert backend.batcher.batches == 2 and backend.batcher.largest_batch == 3
+    assert calls == [1, 3]  # two generate calls, the largest of three rows
     assert all(len(found) == 1 and found[0].label == 'building' for found in results)
 
 

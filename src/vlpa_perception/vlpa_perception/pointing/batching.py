@@ -36,8 +36,6 @@ class Batcher(Generic[Request, Result]):
         self._queue: list[_Slot] = []
         self._running = False
         self._changed = threading.Condition()
-        self.batches = 0
-        self.largest_batch = 0
 
     @property
     def queued(self) -> int:
@@ -82,7 +80,5 @@ class Batcher(Generic[Request, Result]):
             with self._changed:
                 for slot in batch:
                     slot.done = True
-                self.batches += 1
-                self.largest_batch = max(self.largest_batch, len(batch))
                 self._running = False
                 self._changed.notify_all()
