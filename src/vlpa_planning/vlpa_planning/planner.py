@@ -376,7 +376,7 @@ def order_sorties(home_px, targets_px, grid: ObstacleGrid, limit: float, visit_l
                 best = (total, kept)
         if not over:
             break
-    parts = best[1]
+    total, parts = best
     if capped:
         warnings.append(f'sortie search cut by its wall-clock cap ({tsp.CAP_FACTOR:g} x its '
                         'budget) before its counted work ended; the sorties may vary with '
@@ -384,10 +384,9 @@ def order_sorties(home_px, targets_px, grid: ObstacleGrid, limit: float, visit_l
     order = tuple(t for part in parts for t in part)
     legs = tuple(float(dist[a, b]) for part in parts
                  for a, b in zip(_route_nodes(part, True), _route_nodes(part, True)[1:]))
-    lengths = [sorties.sortie_length(dist, visit, p) for p in parts]
     return OrderResult(PlanningCode.SUCCESS,
                        f'{len(pts)} targets in {len(parts)} sortie(s) of at most {limit:.1f}, '
-                       f'total {sum(lengths):.1f}', order, pts, legs, float(sum(legs)),
+                       f'total {total:.1f}', order, pts, legs, float(sum(legs)),
                        tuple(warnings), 'sorties', False, _starts(parts))
 
 
