@@ -55,17 +55,19 @@ def test_node_list_shows_the_graph(ros2, graph):
 
 
 def test_param_get_set_and_a_value_out_of_range_refused(ros2, graph):
-    node = f'{graph}/tsp'
-    got = ros2('param', 'get', node, 'time_budget_s')
+    def param(verb, *args):
+        # each call is a new process that must discover the node: up to 20 s, not the 1 s
+        # default, which a clean-clone run once missed ("Node not found")
+        return ros2('param', verb, '--timeout', '20', f'{graph}/tsp', *args)
+    got = param('get', 'time_budget_s')
     assert got.returncode == 0 and 'Double value is: 0.3' in got.stdout, got.stdout + got.stderr
-    assert 'Set parameter successful' in ros2('param', 'set', node, 'time_budget_s',
-                                              '0.5').stdout
-    assert 'Double value is: 0.5' in ros2('param', 'get', node, 'time_budget_s').stdout
-    refused = ros2('param', 'set', node, 'time_budget_s', '100.0')
+    assert 'Set parameter successful' in param('set', 'time_budget_s', '0.5').stdout
+    assert 'Double value is: 0.5' in param('get', 'time_budget_s').stdout
+    refused = param('set', 'time_budget_s', '100.0')
     assert 'Setting parameter failed' in refused.stderr and 'out of range' in refused.stderr, \
         refused.stdout + refused.stderr
-    assert 'Double value is: 0.5' in ros2('param', 'get', node, 'time_budget_s').stdout
-    described = ros2('param', 'describe', node, 'routing_budget_s')
+    assert 'Double value is: 0.5' in param('get', 'time_budget_s').stdout
+    described = param('describe', 'routing_budget_s')
     assert 'PyVRP' in described.stdout, described.stdout + described.stderr
 
 
