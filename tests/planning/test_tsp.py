@@ -239,3 +239,42 @@ def test_a_fixed_end_path_by_ils_is_as_short_as_by_fast_tsp():
     reference = tsp.solve_fixed_end(d, 'fast_tsp', 0.5)
     assert sorted(ils.order) == list(range(150))
     assert ils.cost <= 1.01 * reference.cost
+
+
+def test_segment_insertion_changes_routes_by_the_length_it_reports():
+    rng = np.random.default_rng(11)
+    kinds = set()
+    for trial in range(300):
+        pts = rng.random((14, 2)) * 100
+        d = tsp._extended(_euclid(pts), trial % 2 == 0)
+        route = np.array([0, *rng.permutation(np.arange(1, 14)), 14], np.int64)
+        pos = np.empty_like(route)
+        pos[route] = np.arange(route.size)
+        nbr = tsp._candidates(d, route)
+        out, buf = np.empty(6, np.int64), np.empty(route.size, np.int64)
+        for a in route:
+            before = route.copy()
+            gain, span = np.zeros(1), np.array([route.size, -1], np.int64)
+            tsp._try_or3opt(d, route, pos, nbr, a, span, gain, out, buf)
+            assert np.array_equal(pos[route], np.arange(route.size))
+            assert route[0] == 0 and route[-1] == 14 and sorted(route) == list(range(15))
+            if out[0] < 0:
+                assert np.array_equal(route, before) and gain[0] == 0.0
+                continue
+            assert gain[0] < 0
+            assert _path_cost(d, route.tolist()) == pytest.approx(
+                _path_cost(d, before.tolist()) + gain[0], abs=1e-9)
+            assert np.array_equal(route[:span[0]], before[:span[0]])
+            assert np.array_equal(route[span[1] + 1:], before[span[1] + 1:])
+            old, new = set(_edges(before.tolist())), set(_edges(route.tolist()))
+            t1, t2, t3, t4, t5, t6 = out.tolist()
+            cut = {tuple(sorted(e)) for e in ((t1, t2), (t3, t4), (t5, t6))}
+            put = {tuple(sorted(e)) for e in ((t2, t3), (t4, t5), (t6, t1))}
+            # (t2, t3) may be a route edge already: then the move is a 2-opt one
+            assert old - new == cut - put and new - old == put - cut
+            assert len(cut - put) >= 2
+            at = np.empty_like(before)
+            at[before] = np.arange(before.size)
+            way = at[t2] - at[t1]
+            kinds.add(((at[t3] - at[t2]) * way > 0, (at[t6] - at[t5]) * way > 0))
+    assert len(kinds) == 4, 'each kind of move: t3 ahead or behind, t6 after or before t5'

@@ -8,7 +8,8 @@ home) on the same solvers.
 
 Solvers: `exact` (Held-Karp dynamic programming, N <= EXACT_MAX_TARGETS); `ils` (nearest
 neighbour start, then Lin-Kernighan chains of 2-opt flips (up to LK_DEPTH deep, LK_BREADTH first
-steps tried) and Or-opt, with don't-look bits, over candidate lists of the CANDIDATES
+steps tried), Or-opt and the 3-opt moves those chains cannot make (a segment of any length moved
+between two candidates), with don't-look bits, over candidate lists of the CANDIDATES
 alpha-nearest nodes (alpha from the minimum 1-tree under the node penalties pi of a
 subgradient ascent on the Held-Karp bound, as in LKH, which keeps the links between clusters);
 then iterated local search with seeded double-bridge kicks, re-optimised around their eight
@@ -41,7 +42,7 @@ EXACT_MAX_TARGETS = 12
 CANDIDATES = 8
 LK_DEPTH = 10
 LK_BREADTH = 3
-KICKS_PER_SECOND = 4600
+KICKS_PER_SECOND = 3200
 MIN_KICKS = 200
 KICKS_PER_CALL = 16
 CAP_FACTOR = 4.0
@@ -485,6 +486,107 @@ def _try_or_opt(d, route, pos, nbr, a, span, total, out):
     total[0] += best
 
 
+@numba.njit(cache=True)
+def _move_segment(route, pos, s, e, g, rev, span, buf):
+    """Moves route[s..e] (reversed if rev) into the gap after position g (g > e or g < s - 1);
+    span grows to cover the positions changed, buf is a workspace of route.size."""
+    length = e - s + 1
+    for i in range(length):
+        buf[i] = route[e - i] if rev else route[s + i]
+    if g > e:
+        for i in range(e + 1, g + 1):
+            route[i - length] = route[i]
+        lo, hi, at = s, g, g - length + 1
+    else:
+        for i in range(s - 1, g, -1):
+            route[i + length] = route[i]
+        lo, hi, at = g + 1, e, g + 1
+    for i in range(length):
+        route[at + i] = buf[i]
+    for i in range(lo, hi + 1):
+        pos[route[i]] = i
+    span[0] = min(span[0], lo)
+    span[1] = max(span[1], hi)
+
+
+@numba.njit(cache=True)
+def _try_or3opt(d, route, pos, nbr, t1, span, total, out, buf):
+    """Best improving 3-opt move from the route edge (t1, t2) of the kinds the chains of 2-opt
+    flips cannot make, a segment of any length moved elsewhere; applied if found.
+
+    The edge (t3, t4) is removed with t3 a candidate of t2 and t4 the neighbour of t3 that
+    2-opt cannot use (the way from t1 to t2 goes on from t3 to t4), (t2, t3) added; then (t5,
+    t6) removed with t5 a candidate of t4, (t4, t5) and (t6, t1) added. With t3 ahead of t2,
+    the loop t2 .. t3 is opened at t5 and put back between t1 and t4 (t5 inside it; t6 either
+    neighbour of t5, the other one reversing both parts); with t3 behind t1, the segment t4 ..
+    t1 moves between t5 and t6 (t5 anywhere else). Its length change goes to total[0], its six
+    nodes to out (-1s when nothing improved); buf is a workspace of route.size."""
+    last = route.size - 1
+    out[:] = -1
+    p1 = pos[t1]
+    best = -1e-10
+    kind = -1
+    bdir = 0
+    for dr in (1, -1):
+        p2 = p1 + dr
+        if p2 < 0 or p2 > last:
+            continue
+        t2 = route[p2]
+        for k3 in range(nbr.shape[1]):
+            t3 = nbr[t2, k3]
+            g1 = d[t1, t2] - d[t2, t3]
+            if g1 <= 1e-10:
+                break
+            p3 = pos[t3]
+            p4 = p3 + dr
+            if t3 == t1 or p4 < 0 or p4 > last:
+                continue
+            t4 = route[p4]
+            ahead = (p3 - p2) * dr > 0
+            # the loop t2 .. t3 (ahead) or the segment t4 .. t1, as positions lo..hi
+            lo, hi = (min(p2, p3), max(p2, p3)) if ahead else (min(p4, p1), max(p4, p1))
+            g2 = g1 + d[t3, t4]
+            for k5 in range(nbr.shape[1]):
+                t5 = nbr[t4, k5]
+                if g2 - d[t4, t5] <= 1e-10:
+                    break
+                p5 = pos[t5]
+                if ahead != (lo <= p5 <= hi) or not ahead and (t5 == t2 or t5 == t3):
+                    continue
+                for side in (1, -1):
+                    p6 = p5 + side * dr
+                    if p6 < 0 or p6 > last:
+                        continue
+                    t6 = route[p6]
+                    if ahead and (t5 == t3 and side == 1 or t5 == t2 and side == -1):
+                        continue
+                    if not ahead and lo <= p6 <= hi:
+                        continue
+                    delta = d[t5, t4] + d[t6, t1] - d[t5, t6] - g2
+                    if delta < best:
+                        best = delta
+                        kind = (0 if side == 1 else 1) if ahead else 2
+                        out[0], out[1], out[2], out[3], out[4], out[5] = t1, t2, t3, t4, t5, t6
+                        bdir = dr
+    if kind < 0:
+        return
+    p2, p3, p4, p5, p6 = pos[out[1]], pos[out[2]], pos[out[3]], pos[out[4]], pos[out[5]]
+    if kind == 0:  # t1 t2 .. t5 t6 .. t3 t4 -> t1 t6 .. t3 t2 .. t5 t4
+        if bdir == 1:
+            _move_segment(route, pos, p2, p5, p3, False, span, buf)
+        else:
+            _move_segment(route, pos, p5, p2, p4, False, span, buf)
+    elif kind == 1:  # t1 t2 .. t6 t5 .. t3 t4 -> t1 t6 .. t2 t3 .. t5 t4
+        _reverse(route, pos, min(p2, p6), max(p2, p6), span)
+        _reverse(route, pos, min(p5, p3), max(p5, p3), span)
+    else:  # the segment t4 .. t1 between t5 and t6, t4 next to t5
+        s, e = min(p4, p1), max(p4, p1)
+        g = min(p5, p6)
+        first = out[3] if route[g] == out[4] else out[0]
+        _move_segment(route, pos, s, e, g, route[s] != first, span, buf)
+    total[0] += best
+
+
 @numba.njit(cache=True, nogil=True)
 def _local_search(d, route, pos, nbr, queue_nodes, queued, span, gain, buf):
     """Don't-look-bit local search (Lin-Kernighan moves, then Or-opt); `queued` marks nodes
@@ -494,6 +596,7 @@ def _local_search(d, route, pos, nbr, queue_nodes, queued, span, gain, buf):
     flips = np.empty(2 * LK_DEPTH, np.int64)
     added = np.empty(2 * LK_DEPTH, np.int64)
     firsts = np.empty(nbr.shape[1], np.int64)
+    seg = np.empty(route.size, np.int64)
     head = 0
     count = queue_nodes.size
     buf[:count] = queue_nodes
@@ -507,6 +610,8 @@ def _local_search(d, route, pos, nbr, queue_nodes, queued, span, gain, buf):
             _try_lk(d, route, pos, nbr, a, span, gain, touched, flips, added, firsts)
             if touched[0] < 0:
                 _try_or_opt(d, route, pos, nbr, a, span, gain, touched[:6])
+            if touched[0] < 0:
+                _try_or3opt(d, route, pos, nbr, a, span, gain, touched[:6], seg)
             if touched[0] >= 0:
                 improved = True
                 for t in touched:
