@@ -274,6 +274,29 @@ def _reverse(route, pos, i, j, span):
         j -= 1
 
 
+@numba.njit(cache=True, inline='always')
+def _flipped(flips, n, q):
+    """Where position q of the route goes under the first n flips (flips[2 k], flips[2 k + 1]:
+    the positions reversed by flip k, counted after the flips before it)."""
+    for k in range(n):
+        i = flips[2 * k]
+        j = flips[2 * k + 1]
+        if i <= q <= j:
+            q = i + j - q
+    return q
+
+
+@numba.njit(cache=True, inline='always')
+def _unflipped(flips, n, q):
+    """The route position that the first n flips move to position q (`_flipped` undone)."""
+    for k in range(n - 1, -1, -1):
+        i = flips[2 * k]
+        j = flips[2 * k + 1]
+        if i <= q <= j:
+            q = i + j - q
+    return q
+
+
 @numba.njit(cache=True)
 def _lk_chain(d, route, pos, nbr, t1, t2, first, span, flips, added, chain):
     """One Lin-Kernighan chain of 2-opt flips from the route edge (t1, t2).
@@ -282,9 +305,10 @@ def _lk_chain(d, route, pos, nbr, t1, t2, first, span, flips, added, chain):
     of cur and removes (t4, c), t4 being c's neighbour on the side that keeps one route, which
     closes it with (t4, t1); cur becomes t4. The first c is `first`, later ones the best by
     d(t4, c) - d(cur, c), while the removed-minus-added length stays above the best shortening
-    found; an edge added in the chain is not removed again. The flips after the shortest
-    route are undone. Returns (length change, flips kept); chain[:2 k + 2] holds the nodes of
-    the k flips kept, flips and added (2 * LK_DEPTH slots) are workspaces."""
+    found; an edge added in the chain is not removed again. The flips are only recorded
+    while the chain runs (positions are read through them) and those up to the shortest
+    route are applied at the end. Returns (length change, flips kept); chain[:2 k + 2] holds
+    the nodes of the k flips kept, flips and added (2 * LK_DEPTH slots) are workspaces."""
     last = route.size - 1
     cum = 0.0
     best = -1e-10
@@ -293,12 +317,13 @@ def _lk_chain(d, route, pos, nbr, t1, t2, first, span, flips, added, chain):
     cur = t2
     chain[0] = t1
     chain[1] = t2
+    p = pos[t1]
+    side = 1 if p < last and route[p + 1] == cur else -1
     while n < LK_DEPTH:
-        p = pos[t1]
-        side = 1 if p < last and route[p + 1] == cur else -1
         g_open = d[t1, cur] - cum
         bc = -1
         b4 = -1
+        bq = -1
         bval = -np.inf
         for k in range(nbr.shape[1]):
             c = nbr[cur, k]
@@ -307,10 +332,12 @@ def _lk_chain(d, route, pos, nbr, t1, t2, first, span, flips, added, chain):
                 break
             if c == t1 or (n == 0 and c != first):
                 continue
-            q4 = pos[c] - side
-            if q4 < 0 or q4 > last or route[q4] == cur:
+            q4 = _flipped(flips, n, pos[c]) - side
+            if q4 < 0 or q4 > last:
                 continue
-            t4 = route[q4]
+            t4 = route[_unflipped(flips, n, q4)]
+            if t4 == cur:
+                continue
             tabu = False
             for e in range(n):
                 x, y = added[2 * e], added[2 * e + 1]
@@ -321,13 +348,16 @@ def _lk_chain(d, route, pos, nbr, t1, t2, first, span, flips, added, chain):
                 bval = d[t4, c] - dcc
                 bc = c
                 b4 = t4
+                bq = q4
         if bc < 0:
             break
         e1 = min(p, p + side)
-        e2 = min(pos[b4], pos[bc])
+        e2 = min(bq, bq + side)
         i, j = min(e1, e2) + 1, max(e1, e2)
-        _reverse(route, pos, i, j, span)
         flips[2 * n], flips[2 * n + 1] = i, j
+        if i <= p <= j:  # t1 moves, to the other side of the new cur
+            p = i + j - p
+            side = -side
         added[2 * n], added[2 * n + 1] = cur, bc
         cum += d[cur, bc] + d[b4, t1] - d[t1, cur] - d[b4, bc]
         chain[2 * n + 2], chain[2 * n + 3] = bc, b4
@@ -336,7 +366,7 @@ def _lk_chain(d, route, pos, nbr, t1, t2, first, span, flips, added, chain):
             best = cum
             kept = n
         cur = b4
-    for k in range(n - 1, kept - 1, -1):
+    for k in range(kept):
         _reverse(route, pos, flips[2 * k], flips[2 * k + 1], span)
     return best, kept
 
