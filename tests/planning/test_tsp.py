@@ -241,7 +241,7 @@ def test_a_fixed_end_path_by_ils_is_as_short_as_by_fast_tsp():
     assert ils.cost <= 1.01 * reference.cost
 
 
-def test_segment_insertion_changes_routes_by_the_length_it_reports():
+def test_three_opt_segment_moves_change_routes_by_the_length_they_report():
     rng = np.random.default_rng(11)
     kinds = set()
     for trial in range(300):
