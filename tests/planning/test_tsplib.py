@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from vlpa_planning import tsp, tsplib
+from vlpa_planning.errors import PlanningError
 
 # beside nano30 (tests/conftest.py: NANO30); a module import of conftest is ambiguous here
 TSPLIB_DIR = Path(os.environ.get(
@@ -93,6 +94,18 @@ def test_same_input_gives_the_same_tour(closed):
     if a.capped or b.capped:
         pytest.skip('the wall-clock cap cut in (machine overloaded): not a work-count result')
     assert a == b
+
+
+def test_each_seed_gives_its_own_reproducible_tour():
+    d = _instance(301, 4)
+    runs = [tsp.solve(d, True, 'ils', kicks=300, seed=s) for s in (0, 0, 1, 1)]
+    if any(r.capped for r in runs):
+        pytest.skip('the wall-clock cap cut in (machine overloaded): not a work-count result')
+    assert runs[0] == tsp.solve(d, True, 'ils', kicks=300) and runs[0] == runs[1]
+    assert runs[2] == runs[3] and runs[2].order != runs[0].order
+    assert sorted(runs[2].order) == list(range(300))
+    with pytest.raises(PlanningError):
+        tsp.solve(d, True, 'ils', seed=-1)
 
 
 @pytest.mark.parametrize('closed', [True, False])

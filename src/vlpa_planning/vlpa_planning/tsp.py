@@ -82,7 +82,7 @@ def route_cost(dist: np.ndarray, order, closed: bool) -> float:
 
 
 def solve(dist, closed: bool, method: str = 'auto', time_budget_s: float = 0.3,
-          kicks: int | None = None, stall_kicks: int | None = None) -> TspResult:
+          kicks: int | None = None, stall_kicks: int | None = None, seed: int = 0) -> TspResult:
     """Order the N targets of a (N+1)x(N+1) symmetric distance matrix (index 0 = home).
 
     method: 'auto' (exact up to EXACT_MAX_TARGETS, else 'ils'), 'exact', 'ils', 'fast_tsp'.
@@ -91,11 +91,17 @@ def solve(dist, closed: bool, method: str = 'auto', time_budget_s: float = 0.3,
     nothing shorter (default N^2 / 10, at least MIN_STALL_KICKS: small cases settle at once,
     large ones improve rarely but steadily). Both are counts, so the result does not depend on
     machine speed unless the wall clock cuts in at CAP_FACTOR * time_budget_s (then `capped`).
+    seed: the ILS kicks' random seed (0 to 4000); each seed gives its own reproducible tour, so
+    a benchmark can average over several.
     """
-    return _solve(_check_matrix(dist), closed, method, time_budget_s, kicks, stall_kicks, 0.0)
+    if not 0 <= seed <= 4000:
+        raise PlanningError(PlanningCode.INVALID_INPUT, f'TSP seed must be 0..4000, got {seed}')
+    return _solve(_check_matrix(dist), closed, method, time_budget_s, kicks, stall_kicks, 0.0,
+                  seed)
 
 
-def _solve(dist, closed, method, time_budget_s, kicks, stall_kicks, offset) -> TspResult:
+def _solve(dist, closed, method, time_budget_s, kicks, stall_kicks, offset,
+           seed=0) -> TspResult:
     """`solve` on a checked matrix whose edges all carry `offset` but those of length 0 (the
     ILS takes its temperature from the edges less it)."""
     n = dist.shape[0] - 1
@@ -115,7 +121,7 @@ def _solve(dist, closed, method, time_budget_s, kicks, stall_kicks, offset) -> T
             kicks = max(MIN_KICKS, int(KICKS_PER_SECOND * time_budget_s))
         if stall_kicks is None:
             stall_kicks = max(MIN_STALL_KICKS, n * n // 10)
-        order, capped = _ils(dist, closed, time_budget_s, kicks, stall_kicks, offset)
+        order, capped = _ils(dist, closed, time_budget_s, kicks, stall_kicks, offset, seed)
         return TspResult(order, route_cost(dist, order, closed), 'ils', False, capped)
     if method == 'fast_tsp':
         order = _fast_tsp(dist, closed, time_budget_s)
@@ -1070,7 +1076,7 @@ def _candidates(d: np.ndarray, route: np.ndarray) -> np.ndarray:
 
 
 def _ils(dist: np.ndarray, closed: bool, time_budget_s: float, n_kicks: int,
-         stall_limit: int, offset: float) -> tuple[tuple[int, ...], bool]:
+         stall_limit: int, offset: float, seed: int) -> tuple[tuple[int, ...], bool]:
     deadline = time.perf_counter() + CAP_FACTOR * time_budget_s
     d = _extended(dist, closed)
     route = _nearest_neighbour(d)
@@ -1095,7 +1101,7 @@ def _ils(dist: np.ndarray, closed: bool, time_budget_s: float, n_kicks: int,
             capped = True
             break
         ran, stall = _kicks(d, route, pos, nbr, long_from, min(KICKS_PER_CALL, n_kicks - done),
-                            1 + done, stall, stall_limit, best, state)
+                            1 + done + 1_000_003 * seed, stall, stall_limit, best, state)
         if ran == 0:
             break
         done += ran

@@ -394,12 +394,13 @@ TSPLIB_LIBRARIES = (('fast_tsp', _lib_fast_tsp, True), ('ortools', _lib_ortools,
                     ('elkai', _lib_elkai, False))
 
 
-def run_tsplib(root: Path, budgets, libraries):
+def run_tsplib(root: Path, budgets, libraries, seeds: int = 1):
     """Closed tours of the TSPLIB instances in root (*.tsp with optima.txt): per instance N,
-    optimum, our gap and time at each budget (and whether a second run gave the same tour and
-    whether the wall-clock cap cut in), then each importable library's gap and time in the same
-    run ("none": no tour within the budget, counted as an infinite gap); medians and worst at
-    the end."""
+    optimum, our gap and time at each budget (with seeds > 1 the mean gap over kick seeds 0..
+    seeds-1 and the median time; whether a second run of seed 0 gave the same tour and whether
+    the wall-clock cap cut in), then each importable library's gap and time in the same run
+    ("none": no tour within the budget, counted as an infinite gap); medians and worst at the
+    end."""
     import importlib.util
 
     from vlpa_planning import tsplib
@@ -417,34 +418,44 @@ def run_tsplib(root: Path, budgets, libraries):
         columns.append((f'ours@{b:g}s', 'ils', b))
         columns += [(f'{name}@{b:g}s', fn, b) for name, fn, timed in libs if timed]
     columns += [(name, fn, None) for name, fn, timed in libs if not timed]
+    mean = f', the mean over kick seeds 0-{seeds - 1}' if seeds > 1 else ''
     print(f'TSPLIB closed tours, gap % over the proven optimum and wall time ms; ours: '
-          f'tsp.solve(method="ils"), "same" = a second run gave the same tour, "cap" = the '
-          f'wall clock ({tsp.CAP_FACTOR:g} x budget) cut in; load {os.getloadavg()[0]:.1f}')
+          f'tsp.solve(method="ils"){mean}, "same" = a second run gave the same tour, "cap" = '
+          f'the wall clock ({tsp.CAP_FACTOR:g} x budget) cut in; load '
+          f'{os.getloadavg()[0]:.1f}')
     print(f'{"name":>8} {"N":>5} {"optimum":>8} ' + ' '.join(f'{c[0]:>18}' for c in columns))
     gaps = {c[0]: [] for c in columns}
     for name in names:
         d = tsplib.read(root / f'{name}.tsp').distances()
         cells = []
         for label, fn, budget in columns:
-            t0 = time.perf_counter()
             if fn == 'ils':
-                result = tsp.solve(d, True, 'ils', time_budget_s=budget)
-                elapsed = time.perf_counter() - t0
-                again = tsp.solve(d, True, 'ils', time_budget_s=budget)
-                order = result.order
+                # seed 0 twice (the same tour?), then the other seeds
+                runs, times = [], []
+                for seed in (0, 0, *range(1, seeds)):
+                    t0 = time.perf_counter()
+                    runs.append(tsp.solve(d, True, 'ils', time_budget_s=budget, seed=seed))
+                    times.append(time.perf_counter() - t0)
+                again = runs.pop(1)
+                del times[1]
+                elapsed = statistics.median(times)
+                order = runs[0].order
                 note = (' same' if again.order == order else ' DIFF') + (
-                    ' cap' if result.capped or again.capped else '')
+                    ' cap' if again.capped or any(r.capped for r in runs) else '')
             else:
+                t0 = time.perf_counter()
                 order = fn(d, budget if budget is not None else 0.0)
                 elapsed = time.perf_counter() - t0
-                note = ''
+                runs, note = None, ''
             if order is None:
                 gaps[label].append(math.inf)
                 cells.append(f'{"none":>6} {elapsed * 1e3:6.0f}{note:<5}')
                 continue
             if sorted(order) != list(range(len(d) - 1)):
                 raise RuntimeError(f'{label} returned no tour of {name}')
-            gap = 100 * (tsp.route_cost(d, order, True) / optima[name] - 1)
+            cost = (statistics.mean(r.cost for r in runs) if runs
+                    else tsp.route_cost(d, order, True))
+            gap = 100 * (cost / optima[name] - 1)
             gaps[label].append(gap)
             cells.append(f'{gap:6.2f} {elapsed * 1e3:6.0f}{note:<5}')
         print(f'{name:>8} {len(d):>5} {optima[name]:>8.0f} ' + ' '.join(f'{c:>18}'
@@ -475,6 +486,9 @@ def main(argv=None):
                              '(e.g. ../shared/benchmark/tsplib)')
     parser.add_argument('--tsplib-budgets', default='0.3,1',
                         help='TSP budgets (s) for the TSPLIB study, comma-separated')
+    parser.add_argument('--tsplib-seeds', type=int, default=1, metavar='K',
+                        help='with --tsplib: our gap as the mean over kick seeds 0..K-1 (each '
+                             'reproducible), which one lucky or unlucky seed cannot decide')
     parser.add_argument('--tsplib-libraries', default='fast_tsp,ortools',
                         help='libraries measured beside ours where installed: fast_tsp, '
                              'ortools, elkai (LKH-3, one unbounded run: 8-75 s an instance here)')
@@ -487,7 +501,7 @@ def main(argv=None):
           f'{(time.perf_counter() - t0) * 1e3:.0f} ms')
     if args.tsplib:
         run_tsplib(args.tsplib, [float(b) for b in args.tsplib_budgets.split(',')],
-                   args.tsplib_libraries.split(','))
+                   args.tsplib_libraries.split(','), args.tsplib_seeds)
     elif args.scale_only:
         pass
     elif not (args.data / 'georef.csv').is_file():
