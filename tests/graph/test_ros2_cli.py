@@ -94,8 +94,12 @@ def test_action_goal_with_feedback_then_its_latched_route_echoed(ros2, graph, tm
     assert sent.returncode == 0, sent.stdout + sent.stderr
     assert 'Goal accepted' in sent.stdout, sent.stdout
     assert 'Goal finished with status: SUCCEEDED' in sent.stdout, sent.stdout
+    # feedback is a topic: a message can be missed under load, or come after the result, which
+    # ends the CLI (seen here once in a clean clone: refinement's), as in test_graph
     stages = re.findall(r"stage: (\w+)", sent.stdout)
-    assert {'perception', 'ordering', 'refinement'} <= set(stages), stages
+    known = ['perception', 'ordering', 'refinement', 'mission', 'done']
+    assert len(set(stages)) >= 2 and set(stages) <= set(known), stages
+    assert [known.index(s) for s in stages] == sorted(known.index(s) for s in stages), stages
     mission_id = re.search(r"mission_id: (\w+)", sent.stdout).group(1)
     assert (tmp_path / 'mission' / 'mission.plan').is_file()
     echoed = ros2('topic', 'echo', '--once', '--qos-durability', 'transient_local',
