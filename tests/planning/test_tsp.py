@@ -160,28 +160,26 @@ def _path_cost(d, route):
     return float(sum(d[a, b] for a, b in zip(route, route[1:])))
 
 
-def _lk_workspace(nbr):
-    return (np.empty(2 * tsp.LK_DEPTH + 2, np.int64), np.empty(2 * tsp.LK_DEPTH, np.int64),
-            np.empty(2 * tsp.LK_DEPTH, np.int64), np.empty(nbr.shape[1], np.int64))
-
-
-def test_lk_changes_routes_by_the_length_it_reports():
-    rng = np.random.default_rng(9)
-    deep = 0
-    for trial in range(200):
-        pts = rng.random((15, 2)) * 100
+def _moves_from_every_node(seed, trials, n, move):
+    """Runs move(d, route, pos, nbr, a, span, gain) -> out from every node a of `trials` random
+    routes of n targets (closed and open in turn), checks what every move keeps (a route with
+    both ends fixed and its positions; nothing changed when out[0] < 0, else shorter by the
+    length in gain and unchanged outside span) and yields (before, route, out) of each move
+    made."""
+    rng = np.random.default_rng(seed)
+    for trial in range(trials):
+        pts = rng.random((n + 1, 2)) * 100
         d = tsp._extended(_euclid(pts), trial % 2 == 0)
-        route = np.array([0, *rng.permutation(np.arange(1, 15)), 15], np.int64)
+        route = np.array([0, *rng.permutation(np.arange(1, n + 1)), n + 1], np.int64)
         pos = np.empty_like(route)
         pos[route] = np.arange(route.size)
         nbr = tsp._candidates(d, route)
-        out, flips, added, firsts = _lk_workspace(nbr)
         for a in route:
             before = route.copy()
             gain, span = np.zeros(1), np.array([route.size, -1], np.int64)
-            tsp._try_lk(d, route, pos, nbr, a, span, gain, out, flips, added, firsts)
+            out = move(d, route, pos, nbr, a, span, gain)
             assert np.array_equal(pos[route], np.arange(route.size))
-            assert route[0] == 0 and route[-1] == 15 and sorted(route) == list(range(16))
+            assert route[0] == 0 and route[-1] == n + 1 and sorted(route) == list(range(n + 2))
             if out[0] < 0:
                 assert np.array_equal(route, before) and gain[0] == 0.0
                 continue
@@ -190,13 +188,26 @@ def test_lk_changes_routes_by_the_length_it_reports():
                 _path_cost(d, before.tolist()) + gain[0], abs=1e-9)
             assert np.array_equal(route[:span[0]], before[:span[0]])
             assert np.array_equal(route[span[1] + 1:], before[span[1] + 1:])
-            old, new = set(_edges(before.tolist())), set(_edges(route.tolist()))
-            ends = {v for e in old ^ new for v in e}
-            # the local search re-examines every node whose links changed
-            assert ends <= set(out[out >= 0].tolist())
-            kept = int((out >= 0).sum())
-            assert np.all(out[:kept] >= 0) and np.all(out[kept:] < 0)
-            deep += len(old - new) > 2
+            yield before, route, out
+
+
+def _lk(d, route, pos, nbr, a, span, gain):
+    out = np.empty(2 * tsp.LK_DEPTH + 2, np.int64)
+    tsp._try_lk(d, route, pos, nbr, a, span, gain, out, np.empty(2 * tsp.LK_DEPTH, np.int64),
+                np.empty(2 * tsp.LK_DEPTH, np.int64), np.empty(nbr.shape[1], np.int64))
+    return out
+
+
+def test_lk_changes_routes_by_the_length_it_reports():
+    deep = 0
+    for before, route, out in _moves_from_every_node(9, 200, 14, _lk):
+        old, new = set(_edges(before.tolist())), set(_edges(route.tolist()))
+        ends = {v for e in old ^ new for v in e}
+        # the local search re-examines every node whose links changed
+        assert ends <= set(out[out >= 0].tolist())
+        kept = int((out >= 0).sum())
+        assert np.all(out[:kept] >= 0) and np.all(out[kept:] < 0)
+        deep += len(old - new) > 2
     assert deep > 0, 'some kept chains must be deeper than one 2-opt move'
 
 
@@ -241,40 +252,24 @@ def test_a_fixed_end_path_by_ils_is_as_short_as_by_fast_tsp():
     assert ils.cost <= 1.01 * reference.cost
 
 
+def _or3opt(d, route, pos, nbr, a, span, gain):
+    out = np.empty(6, np.int64)
+    tsp._try_or3opt(d, route, pos, nbr, a, span, gain, out, np.empty(route.size, np.int64))
+    return out
+
+
 def test_three_opt_segment_moves_change_routes_by_the_length_they_report():
-    rng = np.random.default_rng(11)
     kinds = set()
-    for trial in range(300):
-        pts = rng.random((14, 2)) * 100
-        d = tsp._extended(_euclid(pts), trial % 2 == 0)
-        route = np.array([0, *rng.permutation(np.arange(1, 14)), 14], np.int64)
-        pos = np.empty_like(route)
-        pos[route] = np.arange(route.size)
-        nbr = tsp._candidates(d, route)
-        out, buf = np.empty(6, np.int64), np.empty(route.size, np.int64)
-        for a in route:
-            before = route.copy()
-            gain, span = np.zeros(1), np.array([route.size, -1], np.int64)
-            tsp._try_or3opt(d, route, pos, nbr, a, span, gain, out, buf)
-            assert np.array_equal(pos[route], np.arange(route.size))
-            assert route[0] == 0 and route[-1] == 14 and sorted(route) == list(range(15))
-            if out[0] < 0:
-                assert np.array_equal(route, before) and gain[0] == 0.0
-                continue
-            assert gain[0] < 0
-            assert _path_cost(d, route.tolist()) == pytest.approx(
-                _path_cost(d, before.tolist()) + gain[0], abs=1e-9)
-            assert np.array_equal(route[:span[0]], before[:span[0]])
-            assert np.array_equal(route[span[1] + 1:], before[span[1] + 1:])
-            old, new = set(_edges(before.tolist())), set(_edges(route.tolist()))
-            t1, t2, t3, t4, t5, t6 = out.tolist()
-            cut = {tuple(sorted(e)) for e in ((t1, t2), (t3, t4), (t5, t6))}
-            put = {tuple(sorted(e)) for e in ((t2, t3), (t4, t5), (t6, t1))}
-            # (t2, t3) may be a route edge already: then the move is a 2-opt one
-            assert old - new == cut - put and new - old == put - cut
-            assert len(cut - put) >= 2
-            at = np.empty_like(before)
-            at[before] = np.arange(before.size)
-            way = at[t2] - at[t1]
-            kinds.add(((at[t3] - at[t2]) * way > 0, (at[t6] - at[t5]) * way > 0))
+    for before, route, out in _moves_from_every_node(11, 300, 13, _or3opt):
+        old, new = set(_edges(before.tolist())), set(_edges(route.tolist()))
+        t1, t2, t3, t4, t5, t6 = out.tolist()
+        cut = {tuple(sorted(e)) for e in ((t1, t2), (t3, t4), (t5, t6))}
+        put = {tuple(sorted(e)) for e in ((t2, t3), (t4, t5), (t6, t1))}
+        # (t2, t3) may be a route edge already: then the move is a 2-opt one
+        assert old - new == cut - put and new - old == put - cut
+        assert len(cut - put) >= 2
+        at = np.empty_like(before)
+        at[before] = np.arange(before.size)
+        way = at[t2] - at[t1]
+        kinds.add(((at[t3] - at[t2]) * way > 0, (at[t6] - at[t5]) * way > 0))
     assert len(kinds) == 4, 'each kind of move: t3 ahead or behind, t6 after or before t5'
