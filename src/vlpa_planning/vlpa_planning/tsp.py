@@ -424,11 +424,34 @@ def _try_lk(d, route, pos, nbr, t1, span, gain, out, flips, added, firsts):
 
 
 @numba.njit(cache=True)
-def _try_or_opt(d, route, pos, nbr, a, span, total, out):
+def _move_segment(route, pos, s, e, g, rev, span, buf):
+    """Moves route[s..e] (reversed if rev) into the gap after position g (g > e or g < s - 1);
+    span grows to cover the positions changed, buf is a workspace of route.size."""
+    length = e - s + 1
+    for i in range(length):
+        buf[i] = route[e - i] if rev else route[s + i]
+    if g > e:
+        for i in range(e + 1, g + 1):
+            route[i - length] = route[i]
+        lo, hi, at = s, g, g - length + 1
+    else:
+        for i in range(s - 1, g, -1):
+            route[i + length] = route[i]
+        lo, hi, at = g + 1, e, g + 1
+    for i in range(length):
+        route[at + i] = buf[i]
+    for i in range(lo, hi + 1):
+        pos[route[i]] = i
+    span[0] = min(span[0], lo)
+    span[1] = max(span[1], hi)
+
+
+@numba.njit(cache=True)
+def _try_or_opt(d, route, pos, nbr, a, span, total, out, buf):
     """Best improving move of a segment of 1..3 nodes starting or ending at a, reinserted
     (either way round) next to a candidate of its end nodes; applied if found (its length
     change added to total[0], the positions changed to span). Touched nodes go to out (-1s
-    when nothing improved)."""
+    when nothing improved); buf is a workspace of at least 3 slots."""
     last = route.size - 1
     out[:] = -1
     ia = pos[a]
@@ -494,55 +517,8 @@ def _try_or_opt(d, route, pos, nbr, a, span, total, out):
     if bs < 0:
         out[:] = -1
         return
-    length = be - bs + 1
-    n0 = route[be] if brev else route[bs]
-    n1 = route[bs + 1] if length == 3 else (route[bs] if brev else route[be])
-    n2 = route[bs] if brev else route[be]
-    if bk > be:
-        # shift route[be+1 .. bk] left, then place the segment after it
-        for i in range(be + 1, bk + 1):
-            route[i - length] = route[i]
-        start = bk - length + 1
-    else:
-        # shift route[bk+1 .. bs-1] right, then place the segment after route[bk]
-        for i in range(bs - 1, bk, -1):
-            route[i + length] = route[i]
-        start = bk + 1
-    route[start] = n0
-    if length > 1:
-        route[start + length - 1] = n2
-    if length == 3:
-        route[start + 1] = n1
-    lo = min(start, bk + 1, bs)
-    hi = max(start + length - 1, bk, be)
-    for i in range(lo, hi + 1):
-        pos[route[i]] = i
-    span[0] = min(span[0], lo)
-    span[1] = max(span[1], hi)
+    _move_segment(route, pos, bs, be, bk, brev, span, buf)
     total[0] += best
-
-
-@numba.njit(cache=True)
-def _move_segment(route, pos, s, e, g, rev, span, buf):
-    """Moves route[s..e] (reversed if rev) into the gap after position g (g > e or g < s - 1);
-    span grows to cover the positions changed, buf is a workspace of route.size."""
-    length = e - s + 1
-    for i in range(length):
-        buf[i] = route[e - i] if rev else route[s + i]
-    if g > e:
-        for i in range(e + 1, g + 1):
-            route[i - length] = route[i]
-        lo, hi, at = s, g, g - length + 1
-    else:
-        for i in range(s - 1, g, -1):
-            route[i + length] = route[i]
-        lo, hi, at = g + 1, e, g + 1
-    for i in range(length):
-        route[at + i] = buf[i]
-    for i in range(lo, hi + 1):
-        pos[route[i]] = i
-    span[0] = min(span[0], lo)
-    span[1] = max(span[1], hi)
 
 
 @numba.njit(cache=True)
@@ -645,7 +621,7 @@ def _local_search(d, route, pos, nbr, queue_nodes, queued, span, gain, buf):
             improved = False
             _try_lk(d, route, pos, nbr, a, span, gain, touched, flips, added, firsts)
             if touched[0] < 0:
-                _try_or_opt(d, route, pos, nbr, a, span, gain, touched[:6])
+                _try_or_opt(d, route, pos, nbr, a, span, gain, touched[:6], seg)
             if touched[0] < 0:
                 _try_or3opt(d, route, pos, nbr, a, span, gain, touched[:6], seg)
             if touched[0] >= 0:
