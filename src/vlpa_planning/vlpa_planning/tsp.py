@@ -600,15 +600,15 @@ def _try_or3opt(d, route, pos, nbr, t1, span, total, out, buf):
 
 
 @numba.njit(cache=True, nogil=True)
-def _local_search(d, route, pos, nbr, queue_nodes, queued, span, gain, buf):
-    """Don't-look-bit local search (Lin-Kernighan moves, then Or-opt); `queued` marks nodes
-    to examine (all of queue_nodes). Adds the length change to gain[0] and widens span to the
-    positions changed; buf is a ring of at least queue_nodes.size slots."""
+def _local_search(d, route, pos, nbr, queue_nodes, queued, span, gain, buf, seg):
+    """Don't-look-bit local search (Lin-Kernighan moves, then Or-opt, then 3-opt segment
+    moves); `queued` marks nodes to examine (all of queue_nodes). Adds the length change to
+    gain[0] and widens span to the positions changed; buf is a ring of at least
+    queue_nodes.size slots, seg a workspace of route.size."""
     touched = np.empty(2 * LK_DEPTH + 2, np.int64)
     flips = np.empty(2 * LK_DEPTH, np.int64)
     added = np.empty(2 * LK_DEPTH, np.int64)
     firsts = np.empty(nbr.shape[1], np.int64)
-    seg = np.empty(route.size, np.int64)
     head = 0
     count = queue_nodes.size
     buf[:count] = queue_nodes
@@ -730,7 +730,7 @@ def _kicks(d, route, pos, nbr, long_from, n_kicks, seed, stall, stall_limit, bes
         kicked[6], kicked[7] = h, y
         for t in kicked:
             queued[t] = True
-        _local_search(d, route, pos, nbr, kicked, queued, span, gain, buf)
+        _local_search(d, route, pos, nbr, kicked, queued, span, gain, buf, block)
         stall += 1
         s0, s1 = span[0], span[1] + 1
         g = gain[0]
@@ -1064,7 +1064,7 @@ def _ils(dist: np.ndarray, closed: bool, time_budget_s: float, n_kicks: int,
     pos[route] = np.arange(route.size)
     queued = np.ones(route.size, np.bool_)
     _local_search(d, route, pos, nbr, route.copy(), queued, np.zeros(2, np.int64), np.zeros(1),
-                  np.empty(route.size * 8 + 16, np.int64))
+                  np.empty(route.size * 8 + 16, np.int64), np.empty(route.size, np.int64))
     best = route.copy()
     # best length, current length, temperature
     edges = d[route[:-1], route[1:]]
