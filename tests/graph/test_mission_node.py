@@ -129,15 +129,19 @@ def test_home_from_the_robots_gps_topic_reaches_the_mission_request(mission_node
     gps = node.create_publisher(NavSatFix, 'home_fix', qos_profile_sensor_data)
     requests = []
     node.create_subscription(MissionRequest, 'mission_request', requests.append, LATCHED)
-    deadline = time.monotonic() + 10
-    while not gps.get_subscription_count() and time.monotonic() < deadline:
-        rclpy.spin_once(node, timeout_sec=0.1)
-    for _ in range(5):  # best effort: a few, as a GPS driver sends them
-        gps.publish(fix)
-        rclpy.spin_once(node, timeout_sec=0.05)
+    # A GPS driver publishes best effort at a steady rate, so does this one, for the whole case:
+    # the publisher seeing the subscription does not mean the node has matched the publisher
+    # yet (a CI run under load lost all of five fixes sent at once).
+    node.create_timer(0.1, lambda: gps.publish(fix))
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     try:
+        deadline = time.monotonic() + 10
+        while not gps.get_subscription_count() and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.1)
+        until = time.monotonic() + 2.0
+        while time.monotonic() < until:
+            executor.spin_once(timeout_sec=0.1)
         handle, _ = accepted_goal(executor, client, PlanMission.Goal(
             instruction='fly over every barn', home_source='topic'))
         deadline = time.monotonic() + 10
