@@ -108,6 +108,18 @@ def test_each_seed_gives_its_own_reproducible_tour():
         tsp.solve(d, True, 'ils', seed=-1)
 
 
+def test_the_tour_is_the_shorter_of_the_walks_each_alone(monkeypatch):
+    d = _instance(301, 5)
+    both = tsp.solve(d, True, 'ils', kicks=300, seed=3)
+    monkeypatch.setattr(tsp, 'WALKS', 1)
+    # seed 3's two walks have the walk seeds 6 and 7, which a single walk gets from seeds 6, 7
+    alone = [tsp.solve(d, True, 'ils', kicks=300, seed=s) for s in (6, 7)]
+    if any(r.capped for r in (both, *alone)):
+        pytest.skip('the wall-clock cap cut in (machine overloaded): not a work-count result')
+    assert alone[0].order != alone[1].order
+    assert both == min(alone, key=lambda r: r.cost)
+
+
 @pytest.mark.parametrize('closed', [True, False])
 def test_more_kicks_never_give_a_longer_tour(closed):
     d = _instance(250, 2)

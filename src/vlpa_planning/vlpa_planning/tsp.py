@@ -10,27 +10,30 @@ Solvers: `exact` (Held-Karp dynamic programming, N <= EXACT_MAX_TARGETS); `ils` 
 neighbour start, then Lin-Kernighan chains of 2-opt flips (up to LK_DEPTH deep, LK_BREADTH first
 steps tried), Or-opt and the 3-opt moves those chains cannot make (a segment of any length moved
 between two candidates), with don't-look bits, over candidate lists of the CANDIDATES
-alpha-nearest nodes (alpha from the minimum 1-tree under the node penalties pi of a
-subgradient ascent on the Held-Karp bound, as in LKH, which keeps the links between clusters);
-then iterated local search with seeded double-bridge kicks, re-optimised around their eight
+alpha-nearest nodes (alpha from the minimum 1-tree under the node penalties pi of a subgradient
+ascent on the Held-Karp bound, as in LKH, which keeps the links between clusters); then WALKS
+walks of iterated local search from that first local optimum, each with its own kick seed and in
+its own thread (the kicks release the GIL); the shortest best route of the walks wins (the first
+walk's on a tie). A walk makes seeded double-bridge kicks, re-optimised around their eight
 touched nodes only and undone over the positions they changed when rejected. A kick puts three
 adjacent segments in reverse order, each kept as it runs (a B C D y -> a D C B y: four edges
 changed, which the Lin-Kernighan chains seldom undo, unlike the swap of two segments, a
 sequential 3-opt move they mostly reverted); the segments have 1..KICK_SEGMENT nodes, or
 (LONG_KICK_SHARE of the kicks) the cuts are at four long edges anywhere, which reorders whole
-clusters without breaking them. A kick is kept when not longer, or longer by g with
-probability exp(-g / T) (T: TEMPERATURE x the median edge of the first local optimum); the
-search goes back to the best route after RESET kicks in a row without a new best, and returns
-the best. Counted (at most a number of kicks, and stopping after a run of kicks that found
-nothing shorter) so the result is reproducible: KICKS_PER_SECOND kicks per second of budget,
-and a larger budget runs the same kicks and more, so it never gives a longer route; the wall
-clock caps the search at CAP_FACTOR times the budget and the result says so when it does);
-`fast_tsp` (the fast-tsp package, pinned fast-tsp==0.2.2, an Or-opt/LK solver; time-bounded
-and seeded randomly, so it is not reproducible).
+clusters without breaking them. A kick is kept when not longer, or longer by g with probability
+exp(-g / T) (T: TEMPERATURE x the median edge of the first local optimum); the search goes back
+to the best route after RESET kicks in a row without a new best, and returns the best. Counted
+(at most a number of kicks, and stopping after a run of kicks that found nothing shorter, per
+walk) so the result is reproducible: KICKS_PER_SECOND kicks per walk and second of budget, and a
+larger budget runs the same kicks and more, so it never gives a longer route; the wall clock
+caps the search at CAP_FACTOR times the budget and the result says so when it does); `fast_tsp`
+(the fast-tsp package, pinned fast-tsp==0.2.2, an Or-opt/LK solver; time-bounded and seeded
+randomly, so it is not reproducible).
 """
 
 import math
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numba
@@ -44,7 +47,8 @@ LK_DEPTH = 10
 LK_BREADTH = 3
 KICKS_PER_SECOND = 4200
 MIN_KICKS = 200
-KICKS_PER_CALL = 16
+KICKS_PER_CALL = 128
+WALKS = 2
 CAP_FACTOR = 4.0
 MIN_STALL_KICKS = 50
 KICK_SEGMENT = 30
@@ -86,11 +90,12 @@ def solve(dist, closed: bool, method: str = 'auto', time_budget_s: float = 0.3,
     """Order the N targets of a (N+1)x(N+1) symmetric distance matrix (index 0 = home).
 
     method: 'auto' (exact up to EXACT_MAX_TARGETS, else 'ils'), 'exact', 'ils', 'fast_tsp'.
-    kicks: most ILS perturbations (default KICKS_PER_SECOND * time_budget_s, at least
-    MIN_KICKS); stall_kicks: the ILS stops early after this many perturbations in a row found
-    nothing shorter (default N^2 / 10, at least MIN_STALL_KICKS: small cases settle at once,
-    large ones improve rarely but steadily). Both are counts, so the result does not depend on
-    machine speed unless the wall clock cuts in at CAP_FACTOR * time_budget_s (then `capped`).
+    kicks: most ILS perturbations of each of the WALKS walks (default KICKS_PER_SECOND *
+    time_budget_s, at least MIN_KICKS); stall_kicks: a walk stops early after this many
+    perturbations in a row found nothing shorter (default N^2 / 10, at least MIN_STALL_KICKS:
+    small cases settle at once, large ones improve rarely but steadily). Both are counts, so
+    the result does not depend on machine speed unless the wall clock cuts in at CAP_FACTOR *
+    time_budget_s (then `capped`).
     seed: the ILS kicks' random seed (0 to 4000); each seed gives its own reproducible tour, so
     a benchmark can average over several.
     """
@@ -1051,6 +1056,21 @@ def _candidates(d: np.ndarray, route: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(lists[rows, order])
 
 
+@dataclass
+class _Walk:
+    """One walk of the iterated local search: its route and positions, its best route, its
+    state for `_kicks` (best length, current length, temperature), its kick seed, its kicks so
+    far and its kicks since the best route last got shorter."""
+
+    route: np.ndarray
+    pos: np.ndarray
+    best: np.ndarray
+    state: np.ndarray
+    seed: int
+    done: int = 0
+    stall: int = 0
+
+
 def _ils(dist: np.ndarray, closed: bool, time_budget_s: float, n_kicks: int,
          stall_limit: int, offset: float, seed: int) -> tuple[tuple[int, ...], bool]:
     deadline = time.perf_counter() + CAP_FACTOR * time_budget_s
@@ -1065,22 +1085,29 @@ def _ils(dist: np.ndarray, closed: bool, time_budget_s: float, n_kicks: int,
     queued = np.ones(route.size, np.bool_)
     _local_search(d, route, pos, nbr, route.copy(), queued, np.zeros(2, np.int64), np.zeros(1),
                   np.empty(route.size * 8 + 16, np.int64), np.empty(route.size, np.int64))
-    best = route.copy()
-    # best length, current length, temperature
     edges = d[route[:-1], route[1:]]
-    state = np.array([_cost(d, route), _cost(d, route),
+    length = _cost(d, route)
+    # best length, current length, temperature
+    state = np.array([length, length,
                       TEMPERATURE * np.median(edges[edges > 0] - offset) if edges.any() else 0.0])
-    done = stall = 0
+    walks = [_Walk(route.copy(), pos.copy(), route.copy(), state.copy(), WALKS * seed + w)
+             for w in range(WALKS)]
+
+    def kick(walk):
+        ran, walk.stall = _kicks(d, walk.route, walk.pos, nbr, long_from,
+                                 min(KICKS_PER_CALL, n_kicks - walk.done),
+                                 (1 + walk.done + 1_000_003 * walk.seed) % 2 ** 32, walk.stall,
+                                 stall_limit, walk.best, walk.state)
+        walk.done = walk.done + ran if ran else n_kicks  # no kick fits a route this short
+
     capped = False
-    while done < n_kicks and stall < stall_limit:
-        if time.perf_counter() > deadline:
-            capped = True
-            break
-        ran, stall = _kicks(d, route, pos, nbr, long_from, min(KICKS_PER_CALL, n_kicks - done),
-                            1 + done + 1_000_003 * seed, stall, stall_limit, best, state)
-        if ran == 0:
-            break
-        done += ran
+    with ThreadPoolExecutor(WALKS) as pool:
+        while live := [w for w in walks if w.done < n_kicks and w.stall < stall_limit]:
+            if time.perf_counter() > deadline:
+                capped = True
+                break
+            list(pool.map(kick, live))
+    best = min(walks, key=lambda w: w.state[0]).best  # the first walk on a tie
     n = dist.shape[0] - 1
     return tuple(int(v) - 1 for v in best[1:n + 1]), capped
 
