@@ -9,9 +9,10 @@ home) on the same solvers.
 Solvers: `exact` (Held-Karp dynamic programming, N <= EXACT_MAX_TARGETS); `ils` (nearest
 neighbour start, then Lin-Kernighan chains of 2-opt flips (up to LK_DEPTH deep, LK_BREADTH first
 steps tried), Or-opt and the 3-opt moves those chains cannot make (a segment of any length moved
-between two candidates), with don't-look bits, over candidate lists of the CANDIDATES
-alpha-nearest nodes (alpha from the minimum 1-tree under the node penalties pi of a subgradient
-ascent on the Held-Karp bound, as in LKH, which keeps the links between clusters); then WALKS
+between two candidates), with don't-look bits (the first local search repeated from every node
+until a pass finds nothing), over candidate lists of the CANDIDATES alpha-nearest nodes (alpha
+from the minimum 1-tree under the node penalties pi of a subgradient ascent on the Held-Karp
+bound, as in LKH, which keeps the links between clusters); then WALKS
 walks of iterated local search from that first local optimum, each with its own kick seed and in
 its own thread (the kicks release the GIL); the shortest best route of the walks wins (the first
 walk's on a tie). A walk makes seeded double-bridge kicks, re-optimised around their eight
