@@ -96,7 +96,7 @@ def plan(node, goal, timeout=120.0, also=None):
         result = send_goal(SimpleNamespace(executor=executor), client, goal, threading.Event(),
                            timeout, on_feedback=on_feedback)
     finally:
-        executor.remove_node(node)
+        executor.shutdown()  # lets go of the handles its wait holds (RosSession.__exit__)
         client.destroy()
     return result, feedback
 

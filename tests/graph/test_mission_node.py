@@ -71,7 +71,7 @@ def _send_goal(node, client, goal, on_feedback=None):
     try:
         return accepted_goal(executor, client, goal, on_feedback=on_feedback)
     finally:
-        executor.remove_node(node)
+        executor.shutdown()  # lets go of the handles its wait holds (RosSession.__exit__)
 
 
 def _send(node, client, on_feedback=None):
@@ -148,7 +148,7 @@ def test_home_from_the_robots_gps_topic_reaches_the_mission_request(mission_node
         while not requests and time.monotonic() < deadline:
             executor.spin_once(timeout_sec=0.1)
     finally:
-        executor.remove_node(node)
+        executor.shutdown()  # lets go of the handles its wait holds (RosSession.__exit__)
     (request,) = requests
     assert request.has_home and (request.home_lat, request.home_lon) == (42.8801, -85.4102)
     assert not request.has_home_alt
@@ -180,7 +180,7 @@ def test_a_client_learns_within_seconds_that_the_server_died(mission_node, monke
                                   PlanMission.Goal(instruction='fly over every barn'),
                                   threading.Event(), 60.0)
     finally:
-        executor.remove_node(node)
+        executor.shutdown()  # lets go of the handles its wait holds (RosSession.__exit__)
         killer.join()
     assert time.monotonic() - started < 10.0
 
@@ -281,6 +281,6 @@ def test_a_lost_acceptance_still_gets_the_result(mission_node, monkeypatch):
                                        threading.Event(), 30.0, say=notes.append)
     finally:
         client.destroy()
-        executor.remove_node(node)
+        executor.shutdown()  # lets go of the handles its wait holds (RosSession.__exit__)
     assert notes and 'by its id' in notes[0]
     assert result.error.code == ErrorCode.TIMEOUT and result.failed_stage == 'perception'

@@ -26,6 +26,11 @@ class RosSession:
         return self
 
     def __exit__(self, *_exc):
+        # The executor's wait holds the handles of what it waits on while it is suspended:
+        # shut down, it lets go now, so what was destroyed is destroyed here and not whenever
+        # the garbage collector reaches it (once inside a later test, where Fast DDS deadlocked
+        # deleting an action client's reader).
+        self.executor.shutdown()
         self.node.destroy_node()
         rclpy.try_shutdown()
 
