@@ -12,24 +12,24 @@ steps tried), Or-opt and the 3-opt moves those chains cannot make (a segment of 
 between two candidates), with don't-look bits (the first local search repeated from every node
 until a pass finds nothing), over candidate lists of the CANDIDATES alpha-nearest nodes (alpha
 from the minimum 1-tree under the node penalties pi of a subgradient ascent on the Held-Karp
-bound, as in LKH, which keeps the links between clusters); then WALKS
-walks of iterated local search from that first local optimum, each with its own kick seed and in
-its own thread (the kicks release the GIL); the shortest best route of the walks wins (the first
-walk's on a tie). A walk makes seeded double-bridge kicks, re-optimised around their eight
-touched nodes only and undone over the positions they changed when rejected. A kick puts three
-adjacent segments in reverse order, each kept as it runs (a B C D y -> a D C B y: four edges
-changed, which the Lin-Kernighan chains seldom undo, unlike the swap of two segments, a
-sequential 3-opt move they mostly reverted); the segments have 1..KICK_SEGMENT nodes, or
-(LONG_KICK_SHARE of the kicks) the cuts are at four long edges anywhere, which reorders whole
-clusters without breaking them. A kick is kept when not longer, or longer by g with probability
-exp(-g / T) (T: TEMPERATURE x the median edge of the first local optimum); the search goes back
-to the best route after RESET kicks in a row without a new best, and returns the best. Counted
-(at most a number of kicks, and stopping after a run of kicks that found nothing shorter, per
-walk) so the result is reproducible: KICKS_PER_SECOND kicks per walk and second of budget, and a
-larger budget runs the same kicks and more, so it never gives a longer route; the wall clock
-caps the search at CAP_FACTOR times the budget and the result says so when it does); `fast_tsp`
-(the fast-tsp package, pinned fast-tsp==0.2.2, an Or-opt/LK solver; time-bounded and seeded
-randomly, so it is not reproducible).
+bound, as in LKH, which keeps the links between clusters); then WALKS walks of iterated local
+search from that first local optimum, each with its own kick seed and in its own thread (the
+kicks release the GIL); the shortest best route of the walks wins (the first walk's on a tie). A
+walk makes seeded double-bridge kicks, re-optimised around their eight touched nodes only and
+undone over the positions they changed when rejected. A kick puts three adjacent segments in
+reverse order, each kept as it runs (a B C D y -> a D C B y: four edges changed, which the
+Lin-Kernighan chains seldom undo, unlike the swap of two segments, a sequential 3-opt move they
+mostly reverted); the segments have 1..KICK_SEGMENT nodes, or (LONG_KICK_SHARE of the kicks) the
+cuts are at four long edges anywhere, which reorders whole clusters without breaking them. A kick
+is kept when not longer, or longer by g with probability exp(-g / T) (T: TEMPERATURE x the median
+edge of the first local optimum); the search goes back to the best route after RESET kicks in a
+row without a new best, and returns the best. Counted (at most a number of kicks, and stopping
+after a run of kicks that found nothing shorter, per walk) so the result is reproducible:
+KICKS_PER_SECOND kicks per walk and second of budget, and a larger budget runs the same kicks and
+more, so it never gives a longer route; the wall clock caps the search at CAP_FACTOR times the
+budget and the result says so when it does); `fast_tsp` (the fast-tsp package, pinned
+fast-tsp==0.2.2, an Or-opt/LK solver; time-bounded and seeded randomly, so it is not
+reproducible).
 """
 
 import math
@@ -1086,12 +1086,12 @@ def _ils(dist: np.ndarray, closed: bool, time_budget_s: float, n_kicks: int,
     # the first local search again from every node until a pass finds nothing: a pass leaves
     # moves at nodes whose neighbours changed, and one of them can open a long cascade (d1655:
     # 4.1 % over the optimum after one pass, 2.5 % after two)
-    gain = np.full(1, -1.0)
+    queued, span, gain = np.empty(route.size, np.bool_), np.zeros(2, np.int64), np.full(1, -1.0)
+    ring, seg = np.empty(route.size * 8 + 16, np.int64), np.empty(route.size, np.int64)
     while gain[0] < 0:
         gain[0] = 0.0
-        _local_search(d, route, pos, nbr, route.copy(), np.ones(route.size, np.bool_),
-                      np.zeros(2, np.int64), gain, np.empty(route.size * 8 + 16, np.int64),
-                      np.empty(route.size, np.int64))
+        queued[:] = True
+        _local_search(d, route, pos, nbr, route.copy(), queued, span, gain, ring, seg)
     edges = d[route[:-1], route[1:]]
     length = _cost(d, route)
     # best length, current length, temperature
