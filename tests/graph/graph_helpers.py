@@ -80,23 +80,35 @@ def call(node, client, request, timeout=30.0):
     return future.result()
 
 
+@contextlib.contextmanager
+def spinning(node):
+    """A SingleThreadedExecutor on `node` until the block ends, then shut down: a suspended
+    wait holds the handles of what it waits on, so without it what the block destroyed would
+    be destroyed whenever the garbage collector reached the executor (see RosSession.__exit__)."""
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    try:
+        yield executor
+    finally:
+        executor.shutdown()
+
+
 def plan(node, goal, timeout=120.0, also=None):
     """The goal through the CLI's own client code (it survives a lost acceptance): its result
     and feedback; `also` is called with each feedback as it comes."""
     client = ActionClient(node, PlanMission, 'plan_mission')
     assert client.wait_for_server(timeout_sec=30.0)
     feedback = []
-    executor = SingleThreadedExecutor()
-    executor.add_node(node)
+
+    def on_feedback(msg):
+        feedback.append(msg.feedback)
+        if also is not None:
+            also(msg.feedback)
     try:
-        def on_feedback(msg):
-            feedback.append(msg.feedback)
-            if also is not None:
-                also(msg.feedback)
-        result = send_goal(SimpleNamespace(executor=executor), client, goal, threading.Event(),
-                           timeout, on_feedback=on_feedback)
+        with spinning(node) as executor:
+            result = send_goal(SimpleNamespace(executor=executor), client, goal,
+                               threading.Event(), timeout, on_feedback=on_feedback)
     finally:
-        executor.shutdown()  # lets go of the handles its wait holds (RosSession.__exit__)
         client.destroy()
     return result, feedback
 

@@ -18,13 +18,13 @@ import pytest
 import rclpy
 from action_msgs.msg import GoalStatus
 from rclpy.action import ActionClient
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import qos_profile_sensor_data
 from rclpy.task import Future
 from sensor_msgs.msg import NavSatFix, NavSatStatus
 from vlpa_interfaces.action import PlanMission
 from vlpa_interfaces.msg import ErrorCode, MissionRequest
 
+from graph_helpers import spinning
 from vlpa_bringup import plan_client
 from vlpa_bringup.graph import GraphError
 from vlpa_bringup.plan_client import accepted_goal
@@ -66,12 +66,8 @@ def mission_node(tmp_path, request):
 
 
 def _send_goal(node, client, goal, on_feedback=None):
-    executor = SingleThreadedExecutor()
-    executor.add_node(node)
-    try:
+    with spinning(node) as executor:
         return accepted_goal(executor, client, goal, on_feedback=on_feedback)
-    finally:
-        executor.shutdown()  # lets go of the handles its wait holds (RosSession.__exit__)
 
 
 def _send(node, client, on_feedback=None):
@@ -133,9 +129,7 @@ def test_home_from_the_robots_gps_topic_reaches_the_mission_request(mission_node
     # the publisher seeing the subscription does not mean the node has matched the publisher
     # yet (a CI run under load lost all of five fixes sent at once).
     node.create_timer(0.1, lambda: gps.publish(fix))
-    executor = SingleThreadedExecutor()
-    executor.add_node(node)
-    try:
+    with spinning(node) as executor:
         deadline = time.monotonic() + 10
         while not gps.get_subscription_count() and time.monotonic() < deadline:
             executor.spin_once(timeout_sec=0.1)
@@ -147,8 +141,6 @@ def test_home_from_the_robots_gps_topic_reaches_the_mission_request(mission_node
         deadline = time.monotonic() + 10
         while not requests and time.monotonic() < deadline:
             executor.spin_once(timeout_sec=0.1)
-    finally:
-        executor.shutdown()  # lets go of the handles its wait holds (RosSession.__exit__)
     (request,) = requests
     assert request.has_home and (request.home_lat, request.home_lon) == (42.8801, -85.4102)
     assert not request.has_home_alt
@@ -171,16 +163,13 @@ def test_a_client_learns_within_seconds_that_the_server_died(mission_node, monke
     node, client, process, log = mission_node
     monkeypatch.setattr(plan_client, 'SILENCE_S', 3.0)
     killer = _when_logged(log, ': planning "', process.kill)
-    executor = SingleThreadedExecutor()
-    executor.add_node(node)
     started = time.monotonic()
     try:
-        with pytest.raises(GraphError, match='went silent'):
+        with spinning(node) as executor, pytest.raises(GraphError, match='went silent'):
             plan_client.send_goal(SimpleNamespace(executor=executor), client,
                                   PlanMission.Goal(instruction='fly over every barn'),
                                   threading.Event(), 60.0)
     finally:
-        executor.shutdown()  # lets go of the handles its wait holds (RosSession.__exit__)
         killer.join()
     assert time.monotonic() - started < 10.0
 
@@ -270,17 +259,15 @@ class _LostAcceptance(ActionClient):
 def test_a_lost_acceptance_still_gets_the_result(mission_node, monkeypatch):
     node, _client, _process, _log = mission_node
     monkeypatch.setattr(plan_client, 'ACCEPTANCE_S', 1.0)
-    executor = SingleThreadedExecutor()
-    executor.add_node(node)
-    client = _LostAcceptance(node, PlanMission, 'plan_mission')
     notes = []
-    try:
-        assert client.wait_for_server(timeout_sec=30.0)
-        result = plan_client.send_goal(SimpleNamespace(executor=executor), client,
-                                       PlanMission.Goal(instruction='fly over every barn'),
-                                       threading.Event(), 30.0, say=notes.append)
-    finally:
-        client.destroy()
-        executor.shutdown()  # lets go of the handles its wait holds (RosSession.__exit__)
+    with spinning(node) as executor:
+        client = _LostAcceptance(node, PlanMission, 'plan_mission')
+        try:
+            assert client.wait_for_server(timeout_sec=30.0)
+            result = plan_client.send_goal(SimpleNamespace(executor=executor), client,
+                                           PlanMission.Goal(instruction='fly over every barn'),
+                                           threading.Event(), 30.0, say=notes.append)
+        finally:
+            client.destroy()
     assert notes and 'by its id' in notes[0]
     assert result.error.code == ErrorCode.TIMEOUT and result.failed_stage == 'perception'
