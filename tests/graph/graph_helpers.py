@@ -17,6 +17,7 @@ from vlpa_interfaces.action import PlanMission
 from vlpa_interfaces.msg import GeoReference
 
 from vlpa_bringup.plan_client import send_goal
+from vlpa_planning.ros_common import PROGRESS
 from vlpa_perception.synthetic import make_tile
 
 PAPER_INSTRUCTION = ('Create a flight plan for the quadcopter to fly around each building at a '
@@ -96,7 +97,7 @@ def spinning(node):
 def plan(node, goal, timeout=120.0, also=None):
     """The goal through the CLI's own client code (it survives a lost acceptance): its result
     and feedback; `also` is called with each feedback as it comes."""
-    client = ActionClient(node, PlanMission, 'plan_mission')
+    client = ActionClient(node, PlanMission, 'plan_mission', feedback_sub_qos_profile=PROGRESS)
     assert client.wait_for_server(timeout_sec=30.0)
     feedback = []
 

@@ -8,7 +8,7 @@ import threading
 import time
 
 import pytest
-from vlpa_interfaces.msg import ErrorCode, MissionRequest, StageProgress
+from vlpa_interfaces.msg import ErrorCode, MissionRequest, Route, StageProgress
 from vlpa_planning.ros_common import LATCHED
 
 from graph_helpers import children, goal_for, plan, running_graph, wait_for_log
@@ -51,6 +51,39 @@ def test_a_stalled_astar_is_a_timeout_of_refinement_and_its_mission_stays_unplan
     assert again.error.code == ErrorCode.SUCCESS, f'{again.failed_stage}: {again.error}'
     assert not (tmp_path / 'stalled' / 'mission.plan').exists()
     assert (tmp_path / 'again' / 'mission.plan').is_file()
+
+
+def test_a_late_route_of_a_timed_out_mission_is_never_written(graph, tmp_path):
+    """What a stage that woke with a stale mission/active publishes (it took its input before
+    the newer mission/active; seen once in CI): the route of the mission that timed out, newer
+    than every mission/active. The mission node names the mission abandoned, so the bridge
+    skips the route at once instead of taking it for one published by hand."""
+    _ns, node, up, log = graph
+    planned, _ = plan(node, goal_for(tmp_path, out='planned'))
+    assert planned.error.code == ErrorCode.SUCCESS, f'{planned.failed_stage}: {planned.error}'
+    astar = next(pid for pid, cmd in children(up.pid).items() if '.astar_node' in cmd)
+    os.kill(astar, signal.SIGSTOP)
+    try:
+        stalled, _ = plan(node, goal_for(tmp_path, out='stalled'))
+        assert stalled.error.code == ErrorCode.TIMEOUT, stalled.error.message
+        late = node.create_publisher(Route, 'route/refined', LATCHED)
+        late.publish(replace_fields(planned.route, mission_id=stalled.mission_id,
+                                    output_dir=str(tmp_path / 'late')))
+        wait_for_log(up, log, f'mission {stalled.mission_id}: not worked on: the mission '
+                     'ended unfinished', 10)
+    finally:
+        os.kill(astar, signal.SIGCONT)
+    time.sleep(3.0)  # past the bridge's grace for a route no mission claims
+    assert not (tmp_path / 'late').exists()
+    assert not (tmp_path / 'stalled' / 'mission.plan').exists()
+    node.destroy_publisher(late)
+
+
+def replace_fields(msg, **fields):
+    copy = type(msg)()
+    for name in msg.get_fields_and_field_types():
+        setattr(copy, name, fields.get(name, getattr(msg, name)))
+    return copy
 
 
 def test_progress_told_by_a_stage_keeps_its_goal_past_stage_timeout(graph, tmp_path):

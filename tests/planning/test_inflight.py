@@ -25,6 +25,22 @@ def test_a_live_message_of_a_mission_ended_before_it_came_is_skipped():
     assert 'ended' in verdict.reason
 
 
+def test_a_stages_output_after_its_mission_was_abandoned_is_skipped_at_once():
+    """A stage stalled, woke, took its input before the newer mission/active and published:
+    its output is newer than every mission/active, and its mission is named abandoned."""
+    gate = InFlightGate(STARTED)
+    gate.update([], STARTED + 30, abandoned_ids=['stalled', 'failed'])
+    assert not gate.in_flight('stalled', STARTED + 40)
+    assert gate.in_flight('other', STARTED + 40), 'no mission/active has ended it yet'
+    (verdict,) = gate.admit('stalled', STARTED + 40, 'path', now_ns=0)
+    assert (verdict.action, verdict.mission_id) == (SKIP, 'stalled')
+    assert 'unfinished' in verdict.reason
+    assert gate.held == 0
+    assert gate.admit('done', STARTED + 40, 'path', now_ns=0) == [], \
+        'a mission that succeeded is not named: its replay waits out the grace, then runs'
+    assert _actions(gate.expire(GRACE_NS)) == [(RUN, 'done')]
+
+
 def test_the_ending_may_come_after_the_message_it_ends():
     gate = InFlightGate(STARTED)
     gate.update([], STARTED + 5)           # from before the mission started

@@ -37,8 +37,8 @@ from vlpa_interfaces.srv import ReplanMission, UploadMission
 from vlpa_planning.conversions import error
 from vlpa_planning.errors import PlanningError
 from vlpa_planning.planner import warm_up
-from vlpa_planning.ros_common import (LATCHED, declare_grid_parameters, declare_orbit_parameter,
-                                      spin)
+from vlpa_planning.ros_common import (LATCHED, PROGRESS, declare_grid_parameters,
+                                      declare_orbit_parameter, spin)
 
 from vlpa_bringup.home_source import Home, HomeError, resolve_home
 from vlpa_bringup.replanning import CONTINUE_ROW, replan, scene_change, vehicle_position
@@ -49,13 +49,13 @@ from vlpa_bringup.report import write_route_picture, write_summary
 # re-plan on a scene; the rest serve the subscriptions.
 MAX_MISSIONS = 6
 _KEEP_ROUTES = 32  # refined routes kept for mission/replan
+_KEEP_ABANDONED = 64  # missions ended unfinished, named on mission/active
 _CANCELED_IN_QUEUE = 'canceled while queued'
 # (topic key, stage name, progress once that stage has answered)
 STAGES = (('scene', 'perception', 0.3), ('ordered', 'ordering', 0.5),
           ('refined', 'refinement', 0.7), ('status', 'mission', 0.85))
 # The progress a stage's own reports (scene/progress) move through.
 _STAGE_SPAN = {'perception': (0.0, 0.3)}
-_PROGRESS_QOS = 10
 
 
 @dataclass
@@ -121,6 +121,7 @@ class MissionNode(Node):
         warm_up()
         self._group = ReentrantCallbackGroup()
         self._answers: dict[str, dict] = {}
+        self._abandoned: deque[str] = deque(maxlen=_KEEP_ABANDONED)
         self._cond = threading.Condition()
         self._request_pub = self.create_publisher(MissionRequest, 'mission_request', LATCHED)
         # Only the latest list matters: a restarted node must not see an old one.
@@ -132,8 +133,9 @@ class MissionNode(Node):
                                  ('status', 'mission/status', MissionStatus)):
             self.create_subscription(kind, topic, lambda msg, key=key: self._on_answer(key, msg),
                                      LATCHED, callback_group=self._group)
+        # In the order told, so that the feedback's windows and progress rise in order.
         self.create_subscription(StageProgress, 'scene/progress', self._on_stage_progress,
-                                 _PROGRESS_QOS, callback_group=self._group)
+                                 PROGRESS, callback_group=MutuallyExclusiveCallbackGroup())
         self._upload = self.create_client(UploadMission, 'mission/upload',
                                           callback_group=self._group)
         self._routes: OrderedDict[str, Route] = OrderedDict()  # refined, by mission id
@@ -176,7 +178,7 @@ class MissionNode(Node):
         self._server = ActionServer(
             self, PlanMission, 'plan_mission', execute_callback=self._execute,
             handle_accepted_callback=self._on_accepted, cancel_callback=self._on_cancel,
-            callback_group=self._group)
+            feedback_pub_qos_profile=PROGRESS, callback_group=self._group)
         self.get_logger().info('serving plan_mission')
 
     def _on_accepted(self, goal_handle: ServerGoalHandle) -> None:
@@ -286,7 +288,8 @@ class MissionNode(Node):
         """Tell the stages which missions are in flight (before a mission's request, after its
         end): a restarted stage works only on those (vlpa_planning.inflight)."""
         with self._cond:
-            msg = ActiveMissions(mission_ids=sorted(self._answers))
+            msg = ActiveMissions(mission_ids=sorted(self._answers),
+                                 abandoned_ids=list(self._abandoned))
             msg.header.stamp = self.get_clock().now().to_msg()
             self._active_pub.publish(msg)
 
@@ -341,6 +344,8 @@ class MissionNode(Node):
         finally:
             with self._cond:
                 self._answers.pop(run.mission_id, None)
+                if result.error.code != ErrorCode.SUCCESS:
+                    self._abandoned.append(run.mission_id)
                 self._running.pop(run.mission_id, None)
                 self._cond.notify_all()
             self._publish_active()
@@ -649,6 +654,7 @@ class MissionNode(Node):
         with self._cond:
             self._answers[route.mission_id] = {}
         self._publish_active()
+        status = None
         try:
             self._route_pub.publish(route)
             timeout = self.get_parameter('stage_timeout_s').value
@@ -657,6 +663,8 @@ class MissionNode(Node):
         finally:
             with self._cond:
                 self._answers.pop(route.mission_id, None)
+                if not isinstance(status, MissionStatus):  # the bridge may yet get it
+                    self._abandoned.append(route.mission_id)
             self._publish_active()
         if isinstance(status, MissionStatus):
             return status

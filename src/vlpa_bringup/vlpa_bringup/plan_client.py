@@ -18,6 +18,7 @@ from vlpa_perception.raster import GEOREF_SOURCES, read_info, resolve_georef
 from vlpa_planning.conversions import georef_to_msg
 from vlpa_planning.errors import PlanningError
 from vlpa_planning.geo import GeoReference
+from vlpa_planning.ros_common import PROGRESS
 
 from vlpa_bringup.graph import (NODES, GraphError, Supervisor, default_params_file,
                                 output_roots_args, recorder)
@@ -194,7 +195,8 @@ def planning_graph(namespace: str, params_file: str | None, stop, say=print,
     running one is then an error)."""
     supervisor = None
     with RosSession(namespace) as session:
-        client = ActionClient(session.node, PlanMission, 'plan_mission')
+        client = ActionClient(session.node, PlanMission, 'plan_mission',
+                              feedback_sub_qos_profile=PROGRESS)
         try:
             # A new DDS participant can take a few seconds to see the graph: wait long enough
             # that a running graph is never missed (and started a second time).

@@ -20,7 +20,7 @@ from vlpa_interfaces.srv import ParseInstruction, PointObjects
 from vlpa_planning.conversions import (default_home_pixel, error, georef_from_msg,
                                        georef_to_msg, pointed_object)
 from vlpa_planning.errors import PlanningError
-from vlpa_planning.ros_common import LATCHED, PipelineSubscription, spin
+from vlpa_planning.ros_common import LATCHED, PROGRESS, PipelineSubscription, spin
 
 from vlpa_perception.area import ArraySource, merge_windows, window_tasks
 from vlpa_perception.errors import PerceptionCode, PerceptionError
@@ -153,7 +153,6 @@ _READ_AT_START = {'backend', 'model', 'device', 'dtype', 'load_in_4bit', 'allow_
                   'trust_remote_code', 'remote_url', 'remote_reply_format', 'detector_threshold',
                   'instruction_parser', 'instruction_model', 'image_roots', 'window_workers',
                   'batch_size'}
-_PROGRESS_QOS = 10
 _RANGES = {'window_workers': IntegerRange(from_value=1, to_value=64),
            'batch_size': IntegerRange(from_value=1, to_value=256),
            'window_px': IntegerRange(from_value=0, to_value=1 << 16),
@@ -175,8 +174,7 @@ class PointingNode(Node):
                                            self._on_request,
                                            callback_group=MutuallyExclusiveCallbackGroup())
         self._scene_pub = self.create_publisher(Scene, 'scene', LATCHED)
-        self._progress_pub = self.create_publisher(StageProgress, 'scene/progress',
-                                                   _PROGRESS_QOS)
+        self._progress_pub = self.create_publisher(StageProgress, 'scene/progress', PROGRESS)
         self.create_service(PointObjects, 'point_objects', self._on_point,
                             callback_group=ReentrantCallbackGroup())
         self.create_service(ParseInstruction, 'parse_instruction', self._on_parse,

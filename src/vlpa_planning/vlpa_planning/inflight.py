@@ -10,10 +10,18 @@ mission's input after the mission node ended it (timed out, canceled). The missi
 - History (published before this node started) runs only when its mission is in flight; it is
   held until the first `mission/active` comes.
 - A live message runs at once when no `mission/active` is known (stages without a mission node)
-  or its mission is in flight. It is skipped when a `mission/active` published after it does not
-  list its mission: the mission ended before the message came. Otherwise it waits for a newer
-  `mission/active`, and runs after `grace_ns` without one: no mission of the mission node claims
-  it (a replayed bag, a message published by hand).
+  or its mission is in flight. It is skipped when its mission is among the latest missions
+  ended unfinished that `mission/active` names (failed, timed out, canceled), or a
+  `mission/active` published after it does not list its mission: the mission ended before the
+  message came. Otherwise it waits for a newer `mission/active`,
+  and runs after `grace_ns` without one: no mission of the mission node claims it (a replayed
+  bag, a message published by hand).
+
+The abandoned list is for a message a stage published after its mission ended, from input it
+took while the mission flew (a stage that stalled, woke, and took its input before the newer
+`mission/active`): the next stage sees a message newer than any `mission/active`, which the
+time rule alone would run after the grace, as one no mission claims. Missions that succeeded
+are not listed: a bag of one replayed into the same graph plans again.
 
 Times are the publishers' source timestamps, ns since the epoch.
 """
@@ -53,6 +61,7 @@ class InFlightGate:
         self._max_held = max_held
         self._grace_ns = grace_ns
         self._active: frozenset[str] | None = None
+        self._abandoned: frozenset[str] = frozenset()
         self._active_ns = 0
         self._held: list[_Held] = []
 
@@ -77,10 +86,12 @@ class InFlightGate:
         """Whether a mission whose message was published at `source_ns` may still be in
         flight: no mission/active has said it ended since."""
         return self._active is None or mission_id in self._active or \
-            self._active_ns < source_ns
+            (mission_id not in self._abandoned and self._active_ns < source_ns)
 
-    def update(self, mission_ids: Iterable[str], published_ns: int) -> list[Verdict]:
+    def update(self, mission_ids: Iterable[str], published_ns: int,
+               abandoned_ids: Iterable[str] = ()) -> list[Verdict]:
         self._active = frozenset(mission_ids)
+        self._abandoned = frozenset(abandoned_ids)
         self._active_ns = max(self._active_ns, published_ns)
         return self._release(lambda held: self._judge(held))
 
@@ -113,6 +124,9 @@ class InFlightGate:
         if not held.live:
             return Verdict(SKIP, held.mission_id, held.item,
                            'latched from before this node started, and no longer in flight')
+        if held.mission_id in self._abandoned:
+            return Verdict(SKIP, held.mission_id, held.item,
+                           'the mission ended unfinished (failed, timed out or canceled)')
         if self._active_ns >= held.source_ns:
             return Verdict(SKIP, held.mission_id, held.item,
                            'the mission ended (timed out, canceled or failed) before this came')

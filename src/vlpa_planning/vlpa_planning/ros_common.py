@@ -26,6 +26,10 @@ from vlpa_planning.inflight import RUN, InFlightGate
 # latest ones. Depth 10 keeps the last few missions when several run at once.
 LATCHED = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
+# Progress told in bursts (an area's windows, the action's feedback): deep enough that a reader
+# busy for a moment still gets every report; depth 10 lost one window of 16 under load.
+PROGRESS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.VOLATILE)
 
 
 _KEEP_SOURCES = 256
@@ -70,7 +74,8 @@ class PipelineSubscription:
 
     def _on_active(self, msg: ActiveMissions, info) -> None:
         with self._lock:
-            verdicts = self._gate.update(msg.mission_ids, info.get('source_timestamp') or 0)
+            verdicts = self._gate.update(msg.mission_ids, info.get('source_timestamp') or 0,
+                                         msg.abandoned_ids)
         self._carry_out(verdicts)
 
     def _on_tick(self) -> None:
