@@ -79,6 +79,26 @@ def test_a_late_route_of_a_timed_out_mission_is_never_written(graph, tmp_path):
     node.destroy_publisher(late)
 
 
+def test_a_stalled_bridge_writes_nothing_for_the_mission_that_timed_out(graph, tmp_path):
+    """Woken past the timeout, the bridge holds the mission's route and the mission/active that
+    ended the mission; it writes nothing, whichever it takes first (the order varies from run
+    to run: test_inflight covers the route first, which settles before it runs)."""
+    _ns, node, up, log = graph
+    bridge = next(pid for pid, cmd in children(up.pid).items() if '.bridge_node' in cmd)
+    os.kill(bridge, signal.SIGSTOP)
+    try:
+        stalled, _ = plan(node, goal_for(tmp_path, out='stalled'))
+    finally:
+        os.kill(bridge, signal.SIGCONT)
+    assert stalled.error.code == ErrorCode.TIMEOUT, stalled.error.message
+    assert stalled.failed_stage == 'mission', stalled.failed_stage
+    wait_for_log(up, log, f'mission {stalled.mission_id}: not worked on', 30)
+    time.sleep(3.0)  # past the settling and the grace
+    assert not (tmp_path / 'stalled' / 'mission.plan').exists()
+    again, _ = plan(node, goal_for(tmp_path, out='again'))
+    assert again.error.code == ErrorCode.SUCCESS, f'{again.failed_stage}: {again.error}'
+
+
 def replace_fields(msg, **fields):
     copy = type(msg)()
     for name in msg.get_fields_and_field_types():

@@ -1,5 +1,5 @@
 """The rules by which a stage picks the messages it works on: missions in flight only."""
-from vlpa_planning.inflight import GRACE_NS, RUN, SKIP, InFlightGate
+from vlpa_planning.inflight import GRACE_NS, RUN, SETTLE_NS, SKIP, STALE_NS, InFlightGate
 
 STARTED = 1_000
 
@@ -39,6 +39,33 @@ def test_a_stages_output_after_its_mission_was_abandoned_is_skipped_at_once():
     assert gate.admit('done', STARTED + 40, 'path', now_ns=0) == [], \
         'a mission that succeeded is not named: its replay waits out the grace, then runs'
     assert _actions(gate.expire(GRACE_NS)) == [(RUN, 'done')]
+
+
+def test_a_message_taken_late_settles_so_the_ending_queued_behind_it_is_seen():
+    """A stage woke from a stall holding the mission/active that listed the mission and, queued
+    behind the input, the one that ended it; the executor takes the input first."""
+    gate = InFlightGate(STARTED)
+    gate.update(['stalled'], STARTED + 10)
+    taken = STARTED + 20 + STALE_NS + 1
+    assert gate.admit('stalled', STARTED + 20, 'route', now_ns=taken) == []
+    assert gate.expire(taken + SETTLE_NS - 1) == []
+    (verdict,) = gate.update([], STARTED + 30, ['stalled'], now_ns=taken + 5)
+    assert (verdict.action, verdict.mission_id) == (SKIP, 'stalled')
+    assert gate.held == 0
+
+
+def test_a_message_taken_late_of_a_mission_still_in_flight_runs_once_settled():
+    gate = InFlightGate(STARTED)
+    gate.update(['slow'], STARTED + 10)
+    on_time = STARTED + 20 + STALE_NS
+    assert _actions(gate.admit('slow', STARTED + 20, 'route', now_ns=on_time)) == [(RUN, 'slow')]
+    taken = on_time + 1
+    assert gate.admit('slow', STARTED + 20, 'route', now_ns=taken) == []
+    assert gate.update(['slow'], STARTED + 25, now_ns=taken + 1) == [], 'still settling'
+    assert gate.expire(taken + SETTLE_NS - 1) == []
+    (verdict,) = gate.expire(taken + SETTLE_NS)
+    assert (verdict.action, verdict.mission_id) == (RUN, 'slow')
+    assert 'late' in verdict.reason
 
 
 def test_the_ending_may_come_after_the_message_it_ends():

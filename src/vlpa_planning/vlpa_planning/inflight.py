@@ -17,6 +17,11 @@ mission's input after the mission node ended it (timed out, canceled). The missi
   and runs after `grace_ns` without one: no mission of the mission node claims it (a replayed
   bag, a message published by hand).
 
+A live message taken more than `stale_ns` after it was sent (its stage stalled, or the host was
+starved) runs only after `settle_ns` more, even when its mission is listed: the `mission/active`
+that ended the mission may be queued behind it, and the executor takes one message per topic at a
+time. A mission/active that ends it meanwhile skips it.
+
 The abandoned list is for a message a stage published after its mission ended, from input it
 took while the mission flew (a stage that stalled, woke, and took its input before the newer
 `mission/active`): the next stage sees a message newer than any `mission/active`, which the
@@ -33,6 +38,8 @@ from typing import Any, Iterable
 RUN = 'run'
 SKIP = 'skip'
 GRACE_NS = 2_000_000_000
+STALE_NS = 1_000_000_000
+SETTLE_NS = 1_000_000_000
 
 
 @dataclass(frozen=True)
@@ -50,16 +57,20 @@ class _Held:
     item: Any
     since_ns: int     # when it was held, on the caller's clock
     live: bool
+    settle_until_ns: int  # taken late: not run before this, on the caller's clock
 
 
 class InFlightGate:
     """`admit` each message as it arrives, `update` with every `mission/active` and `expire`
     now and then; each returns the verdicts reached (held messages get theirs later)."""
 
-    def __init__(self, started_ns: int, max_held: int = 64, grace_ns: int = GRACE_NS):
+    def __init__(self, started_ns: int, max_held: int = 64, grace_ns: int = GRACE_NS,
+                 stale_ns: int = STALE_NS, settle_ns: int = SETTLE_NS):
         self._started_ns = started_ns
         self._max_held = max_held
         self._grace_ns = grace_ns
+        self._stale_ns = stale_ns
+        self._settle_ns = settle_ns
         self._active: frozenset[str] | None = None
         self._abandoned: frozenset[str] = frozenset()
         self._active_ns = 0
@@ -70,9 +81,13 @@ class InFlightGate:
         return len(self._held)
 
     def admit(self, mission_id: str, source_ns: int, item: Any, now_ns: int = 0) -> list[Verdict]:
-        """`source_ns`: the publisher's timestamp (0 when unknown, which counts as history)."""
-        held = _Held(mission_id, source_ns, item, now_ns, source_ns >= self._started_ns)
-        verdict = self._judge(held)
+        """`source_ns`: the publisher's timestamp (0 when unknown, which counts as history);
+        `now_ns`: when it was taken, on the same clock."""
+        live = source_ns >= self._started_ns
+        late = live and now_ns - source_ns > self._stale_ns
+        held = _Held(mission_id, source_ns, item, now_ns, live,
+                     now_ns + self._settle_ns if late else 0)
+        verdict = self._judge(held, now_ns)
         if verdict is not None:
             return [verdict]
         self._held.append(held)
@@ -89,20 +104,22 @@ class InFlightGate:
             (mission_id not in self._abandoned and self._active_ns < source_ns)
 
     def update(self, mission_ids: Iterable[str], published_ns: int,
-               abandoned_ids: Iterable[str] = ()) -> list[Verdict]:
+               abandoned_ids: Iterable[str] = (), now_ns: int = 0) -> list[Verdict]:
         self._active = frozenset(mission_ids)
         self._abandoned = frozenset(abandoned_ids)
         self._active_ns = max(self._active_ns, published_ns)
-        return self._release(lambda held: self._judge(held))
+        return self._release(lambda held: self._judge(held, now_ns))
 
     def expire(self, now_ns: int) -> list[Verdict]:
-        """Run the live messages that waited `grace_ns` for a newer mission/active in vain."""
-        def overdue(held: _Held):
-            if held.live and now_ns - held.since_ns >= self._grace_ns:
+        """Judge the messages taken late whose settling time is over, and run the live
+        messages that waited `grace_ns` for a newer mission/active in vain."""
+        def due(held: _Held):
+            verdict = self._judge(held, now_ns)
+            if verdict is None and held.live and now_ns - held.since_ns >= self._grace_ns:
                 return Verdict(RUN, held.mission_id, held.item,
                                'no mission in flight claims it (replayed or published by hand)')
-            return None
-        return self._release(overdue)
+            return verdict
+        return self._release(due)
 
     def _release(self, judge) -> list[Verdict]:
         verdicts, kept = [], []
@@ -115,12 +132,15 @@ class InFlightGate:
         self._held = kept
         return verdicts
 
-    def _judge(self, held: _Held) -> Verdict | None:
+    def _judge(self, held: _Held, now_ns: int) -> Verdict | None:
         if self._active is None:
             return Verdict(RUN, held.mission_id, held.item, 'live') if held.live else None
         if held.mission_id in self._active:
-            return Verdict(RUN, held.mission_id, held.item,
-                           'live' if held.live else 'latched, still in flight')
+            if now_ns < held.settle_until_ns:
+                return None
+            reason = 'latched, still in flight' if not held.live else \
+                'live' if not held.settle_until_ns else 'taken late, still in flight'
+            return Verdict(RUN, held.mission_id, held.item, reason)
         if not held.live:
             return Verdict(SKIP, held.mission_id, held.item,
                            'latched from before this node started, and no longer in flight')

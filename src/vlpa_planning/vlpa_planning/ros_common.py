@@ -75,7 +75,7 @@ class PipelineSubscription:
     def _on_active(self, msg: ActiveMissions, info) -> None:
         with self._lock:
             verdicts = self._gate.update(msg.mission_ids, info.get('source_timestamp') or 0,
-                                         msg.abandoned_ids)
+                                         msg.abandoned_ids, time.time_ns())
         self._carry_out(verdicts)
 
     def _on_tick(self) -> None:
