@@ -13,9 +13,9 @@ mission's input after the mission node ended it (timed out, canceled). The missi
   or its mission is in flight. It is skipped when its mission is among the latest missions
   ended unfinished that `mission/active` names (failed, timed out, canceled), or a
   `mission/active` published after it does not list its mission: the mission ended before the
-  message came. Otherwise it waits for a newer `mission/active`,
-  and runs after `grace_ns` without one: no mission of the mission node claims it (a replayed
-  bag, a message published by hand).
+  message came. Otherwise it waits for a newer `mission/active`, and runs after `grace_ns`
+  without one: no mission of the mission node claims it (a replayed bag, a message published
+  by hand).
 
 A live message taken more than `stale_ns` after it was sent (its stage stalled, or the host was
 starved) runs only after `settle_ns` more, even when its mission is listed: the `mission/active`
@@ -28,7 +28,8 @@ took while the mission flew (a stage that stalled, woke, and took its input befo
 time rule alone would run after the grace, as one no mission claims. Missions that succeeded
 are not listed: a bag of one replayed into the same graph plans again.
 
-Times are the publishers' source timestamps, ns since the epoch.
+Times are ns since the epoch: the publishers' source timestamps, and when a message was taken,
+on this host's clock.
 """
 from __future__ import annotations
 
