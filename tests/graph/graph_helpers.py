@@ -17,8 +17,8 @@ from vlpa_interfaces.action import PlanMission
 from vlpa_interfaces.msg import GeoReference
 
 from vlpa_bringup.plan_client import send_goal
-from vlpa_planning.ros_common import PROGRESS
 from vlpa_perception.synthetic import make_tile
+from vlpa_planning.ros_common import PROGRESS
 
 PAPER_INSTRUCTION = ('Create a flight plan for the quadcopter to fly around each building at a '
                      'height of 100 m, return to home, and land at the take-off point. '

@@ -27,7 +27,8 @@ from vlpa_planning.inflight import RUN, InFlightGate
 LATCHED = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
 # Progress told in bursts (an area's windows, the action's feedback): deep enough that a reader
-# busy for a moment still gets every report; depth 10 lost one window of 16 under load.
+# busy for a moment still gets every report (with depth 10, one window of 16 went missing
+# under load).
 PROGRESS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.VOLATILE)
 
