@@ -273,3 +273,61 @@ def test_three_opt_segment_moves_change_routes_by_the_length_they_report():
         way = at[t2] - at[t1]
         kinds.add(((at[t3] - at[t2]) * way > 0, (at[t6] - at[t5]) * way > 0))
     assert len(kinds) == 4, 'each kind of move: t3 ahead or behind, t6 after or before t5'
+
+
+def _cycle_edges(route):
+    return {tuple(sorted(e)) for e in zip(route, [*route[1:], route[0]])}
+
+
+def _circle_route_with_reversals(n, spans):
+    """Home, n targets on a circle in order, END (open: the optimum), with route[i..j]
+    reversed for each (i, j) of spans."""
+    route = np.arange(n + 2)
+    for i, j in spans:
+        route[i:j + 1] = route[i:j + 1][::-1].copy()
+    return route
+
+
+def test_partition_crossover_takes_the_shorter_part_from_each_parent():
+    # each parent has one detour (a reversed stretch of the circle) where the other has the
+    # optimum: the child has neither; a detour is a component whose two routes pair its ends
+    # differently until it is fused with the shared path between its ends
+    n = 40
+    angle = 2 * np.pi * np.arange(n + 1) / (n + 1)
+    d = tsp._extended(_euclid(np.c_[np.cos(angle), np.sin(angle)] * 100), False)
+    a = _circle_route_with_reversals(n, [(5, 9)])
+    b = _circle_route_with_reversals(n, [(25, 31)])
+    child = tsp._partition_crossover(d, a, b)
+    assert np.array_equal(child, np.arange(n + 2))
+    assert tsp._cost(d, child) < min(tsp._cost(d, a), tsp._cost(d, b))
+    assert np.array_equal(tsp._partition_crossover(d, a, a), a)
+
+
+@pytest.mark.parametrize('closed', [True, False])
+def test_partition_crossover_gives_one_route_of_their_edges_no_longer_than_the_first(
+        closed):
+    rng = np.random.default_rng(5)
+    shorter = 0
+    for trial in range(300):
+        n = int(rng.integers(6, 60))
+        d = tsp._extended(_euclid(rng.random((n + 1, 2)) * 100), closed)
+        base = np.array([0, *rng.permutation(np.arange(1, n + 1)), n + 1])
+        routes = []
+        for _ in range(2):
+            # a few random reversals of the same route: parents that share most edges
+            route = base.copy()
+            for _ in range(int(rng.integers(1, 6))):
+                i, j = sorted(rng.integers(1, n + 1, size=2))
+                route[i:j + 1] = route[i:j + 1][::-1].copy()
+            routes.append(route)
+        if trial % 3 == 0:  # and unrelated ones
+            routes[1] = np.array([0, *rng.permutation(np.arange(1, n + 1)), n + 1])
+        a, b = sorted(routes, key=lambda r: tsp._cost(d, r))  # the shorter first
+        child = tsp._partition_crossover(d, a, b)
+        assert child[0] == 0 and child[-1] == n + 1 and sorted(child) == list(range(n + 2))
+        assert _cycle_edges(child.tolist()) <= _cycle_edges(a.tolist()) | _cycle_edges(
+            b.tolist())
+        length = tsp._cost(d, child)
+        assert length <= tsp._cost(d, a) + 1e-9
+        shorter += length < tsp._cost(d, a) - 1e-9
+    assert shorter > 15, 'some children (28 of 300) must be shorter than both parents'

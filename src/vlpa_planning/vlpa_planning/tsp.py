@@ -14,7 +14,10 @@ until a pass finds nothing), over candidate lists of the CANDIDATES alpha-neares
 from the minimum 1-tree under the node penalties pi of a subgradient ascent on the Held-Karp
 bound, as in LKH, which keeps the links between clusters); then WALKS walks of iterated local
 search from that first local optimum, each with its own kick seed and in its own thread (the
-kicks release the GIL); the shortest best route of the walks wins (the first walk's on a tie). A
+kicks release the GIL); after every KICKS_PER_CALL kicks the walks' best routes are recombined
+by partition crossover (GPX, Whitley et al.: where both routes cross a part of the plane as
+paths joining the same ends, the child takes the shorter), and a child shorter than all of
+them becomes every walk's best; the shortest best route wins (the first walk's on a tie). A
 walk makes seeded double-bridge kicks, re-optimised around their eight touched nodes only and
 undone over the positions they changed when rejected. A kick puts three adjacent segments in
 reverse order, each kept as it runs (a B C D y -> a D C B y: four edges changed, which the
@@ -61,6 +64,7 @@ PI_GRAPH = 10
 PI_PATIENCE = 5
 TEMPERATURE = 0.1
 RESET = 300
+FUSIONS = 3
 
 
 @dataclass(frozen=True)
@@ -647,6 +651,129 @@ def _cost(d, route):
     return total
 
 
+@numba.njit(cache=True, inline='always')
+def _find(parent, v):
+    while parent[v] != v:
+        parent[v] = parent[parent[v]]
+        v = parent[v]
+    return v
+
+
+@numba.njit(cache=True)
+def _paths(route, label, pair):
+    """For each node v that begins or ends one of the paths in which the closed route crosses
+    v's component (label[v] >= 0), pair[v] = the path's other end. False when a single
+    component holds every node (there is nothing to recombine)."""
+    m = route.size
+    i0 = -1
+    for i in range(m):
+        if label[route[i]] != label[route[i - 1]]:
+            i0 = i
+            break
+    if i0 < 0:
+        return False
+    start = -1
+    for k in range(m):
+        i = (i0 + k) % m
+        v = route[i]
+        if label[v] < 0:
+            continue
+        if label[route[i - 1]] != label[v]:
+            start = v
+        if label[route[(i + 1) % m]] != label[v]:
+            pair[start], pair[v] = v, start
+    return True
+
+
+@numba.njit(cache=True)
+def _partition_crossover(d, a, b):
+    """A route no longer than a or b (both from home to END, closed by END -> home).
+
+    The edges of one route and not the other split into connected components. A component is
+    feasible when a and b cross it as paths joining the same pairs of ends; then either
+    route's paths can be put into the other, and the child takes b's where they are shorter,
+    a's everywhere else. An infeasible component is fused with the infeasible ones that a
+    path of shared edges from one of its ends leads to (that path joins it), and tested
+    again, FUSIONS times at most (as GPX2's fusion)."""
+    m = a.size
+    an = np.empty((m, 2), np.int64)
+    bn = np.empty((m, 2), np.int64)
+    at = np.empty(m, np.int64)
+    for i in range(m):
+        an[a[i], 0], an[a[i], 1] = a[i - 1], a[(i + 1) % m]
+        bn[b[i], 0], bn[b[i], 1] = b[i - 1], b[(i + 1) % m]
+        at[a[i]] = i
+    parent = np.arange(m)
+    inside = np.zeros(m, np.bool_)
+    for v in range(m):
+        for k in range(2):
+            for x, other in ((an[v, k], bn), (bn[v, k], an)):
+                if x != other[v, 0] and x != other[v, 1]:
+                    inside[v] = True
+                    r, s = _find(parent, v), _find(parent, x)
+                    parent[max(r, s)] = min(r, s)
+    label = np.full(m, -1, np.int64)
+    fused_label = np.empty(m, np.int64)
+    pair_a = np.empty(m, np.int64)
+    pair_b = np.empty(m, np.int64)
+    feasible = np.empty(m, np.bool_)
+    for fusion in range(FUSIONS + 1):
+        for v in range(m):
+            fused_label[v] = _find(parent, v) if inside[v] else -1
+        pair_a[:] = -1
+        pair_b[:] = -1
+        if not (_paths(a, fused_label, pair_a) and _paths(b, fused_label, pair_b)):
+            if fusion == 0:
+                return a.copy()
+            break  # all fused into one: the components before
+        label[:] = fused_label
+        feasible[:] = True
+        for v in range(m):
+            if label[v] >= 0 and pair_a[v] != pair_b[v]:
+                feasible[label[v]] = False
+        if fusion == FUSIONS:
+            break
+        # first only with the paths that lead back to the component itself
+        fused = False
+        for v in range(m):
+            if label[v] < 0 or pair_a[v] < 0 or feasible[label[v]]:
+                continue
+            i = at[v]
+            step = 1 if label[a[(i + 1) % m]] != label[v] else -1
+            j = (i + step) % m
+            while label[a[j]] < 0:
+                j = (j + step) % m
+            if feasible[label[a[j]]] or fusion == 0 and label[a[j]] != label[v]:
+                continue
+            r = _find(parent, v)
+            k = (i + step) % m
+            while k != j:
+                parent[a[k]] = r
+                inside[a[k]] = True
+                k = (k + step) % m
+            s = _find(parent, a[j])
+            parent[max(r, s)] = min(r, s)
+            fused = True
+        if not fused:
+            break
+    excess = np.zeros(m)  # per component, a's length in it less b's (twice)
+    for v in range(m):
+        if label[v] >= 0:
+            for k in range(2):
+                for x, other, sign in ((an[v, k], bn, 1.0), (bn[v, k], an, -1.0)):
+                    if x != other[v, 0] and x != other[v, 1]:
+                        excess[label[v]] += sign * d[v, x]
+    child = np.empty(m, np.int64)
+    child[0] = 0
+    prev, cur = a[m - 1], 0
+    for i in range(1, m):
+        r = label[cur]
+        nb = bn if r >= 0 and feasible[r] and excess[r] > 1e-9 else an
+        cur, prev = (nb[cur, 0] if nb[cur, 0] != prev else nb[cur, 1]), cur
+        child[i] = cur
+    return child
+
+
 @numba.njit(cache=True)
 def _long_edge_cut(d, route, long_from, exclude0, exclude1):
     """A random route position p (1..m-1) whose edge (route[p-1], route[p]) is longer than
@@ -1114,9 +1241,24 @@ def _ils(dist: np.ndarray, closed: bool, time_budget_s: float, n_kicks: int,
                 capped = True
                 break
             list(pool.map(kick, live))
+            _recombine(d, walks)
     best = min(walks, key=lambda w: w.state[0]).best  # the first walk on a tie
     n = dist.shape[0] - 1
     return tuple(int(v) - 1 for v in best[1:n + 1]), capped
+
+
+def _recombine(d: np.ndarray, walks: list[_Walk]) -> None:
+    """Recombines the walks' best routes, the shortest first; a child shorter than all of them
+    becomes every walk's best (a walk goes back to its best at its next reset)."""
+    ranked = sorted(walks, key=lambda w: w.state[0])
+    child = ranked[0].best
+    for walk in ranked[1:]:
+        child = _partition_crossover(d, child, walk.best)
+    length = _cost(d, child)
+    if length < ranked[0].state[0] - 1e-9 * max(length, 1.0):
+        for walk in walks:
+            walk.best[:] = child
+            walk.state[0] = length
 
 
 def _fast_tsp(dist: np.ndarray, closed: bool, time_budget_s: float) -> tuple[int, ...]:
