@@ -687,14 +687,15 @@ def _paths(route, label, pair):
 
 @numba.njit(cache=True)
 def _partition_crossover(d, a, b):
-    """A route no longer than a or b (both from home to END, closed by END -> home).
+    """A route of a's and b's edges no longer than a (both from home to END, closed by END ->
+    home); pass the shorter as a.
 
     The edges of one route and not the other split into connected components. A component is
     feasible when a and b cross it as paths joining the same pairs of ends; then either
     route's paths can be put into the other, and the child takes b's where they are shorter,
-    a's everywhere else. An infeasible component is fused with the infeasible ones that a
-    path of shared edges from one of its ends leads to (that path joins it), and tested
-    again, FUSIONS times at most (as GPX2's fusion)."""
+    a's everywhere else. An infeasible component is fused with the path of shared edges from
+    one of its ends when that path leads back to it (first round), or to any infeasible
+    component (later rounds), and tested again, FUSIONS times at most (GPX2's fusion)."""
     m = a.size
     an = np.empty((m, 2), np.int64)
     bn = np.empty((m, 2), np.int64)
@@ -733,7 +734,6 @@ def _partition_crossover(d, a, b):
                 feasible[label[v]] = False
         if fusion == FUSIONS:
             break
-        # first only with the paths that lead back to the component itself
         fused = False
         for v in range(m):
             if label[v] < 0 or pair_a[v] < 0 or feasible[label[v]]:
