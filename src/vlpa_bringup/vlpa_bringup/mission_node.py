@@ -560,6 +560,16 @@ class MissionNode(Node):
             self.get_logger().info(f'{news} stamped {stamp / 1e9:.3f}, not after its route or '
                                    f'the scene taken before ({after / 1e9:.3f}): not re-planned')
             return
+        # the vehicle no older than the scene: its sender may have seen a progress or fix that
+        # has not reached this node yet (its targets done, its position)
+        lacking = self._await_caller(ReplanMission.Request(
+            mission_id=route.mission_id, progress_stamp=scene.header.stamp,
+            fix_stamp=scene.header.stamp))
+        if lacking:
+            self.get_logger().warning(
+                f'{news}: not re-planned: {lacking} within '
+                f'{self.get_parameter("replan_wait_s").value:g} s (replan_wait_s)')
+            return
         self._scene_after[first] = stamp
         if scene.error.code != ErrorCode.SUCCESS:
             self.get_logger().warning(f'{news} failed ({scene.error.name}: '
