@@ -246,10 +246,14 @@ class MissionNode(Node):
     def _on_answer(self, key: str, msg) -> None:
         if key == 'refined' and msg.error.code == ErrorCode.SUCCESS:
             self._remember_route(msg)
-        if key == 'scene' and msg.mission_id in self._flown_missions():
-            # No goal runs it: a mission/active after it makes the stages skip it at once, so
-            # that the tsp node does not plan it from home after its grace (inflight).
-            self._publish_active()
+        if key == 'scene':
+            # A scene of a mission past planning (the one flown among them, which this node's
+            # progress may not name yet): a mission/active after it makes the stages skip it
+            # at once, so that the tsp node does not plan it from home after its grace.
+            with self._cond:
+                planned = msg.mission_id in self._routes and msg.mission_id not in self._answers
+            if planned:
+                self._publish_active()
         if key == 'status' and msg.state not in (MissionStatus.STATE_FILES_WRITTEN,
                                                  MissionStatus.STATE_FAILED):
             return
@@ -525,8 +529,10 @@ class MissionNode(Node):
         return lineage
 
     def _on_scene(self, scene: Scene) -> None:
-        if scene.mission_id not in self._flown_missions():
-            return  # the pipeline's scenes, other missions'
+        with self._cond:
+            planned = scene.mission_id in self._routes
+        if not planned:
+            return  # the pipeline's scenes, unknown missions'
         while not self._replanning.acquire(timeout=0.1):
             if self._stopping:
                 return
@@ -541,6 +547,13 @@ class MissionNode(Node):
         """A scene of the mission flown (or of one it was re-planned from) stamped after the
         first one's route and the scenes taken before: re-plan the mission flown with what the
         scene changes (replan_on_scene), as mission/replan would; _replanning held."""
+        # the vehicle no older than the scene: its sender may have seen a progress or fix that
+        # has not reached this node yet (the mission flown, its targets done, its position)
+        lacking = self._await_caller(ReplanMission.Request(
+            mission_id=scene.mission_id, progress_stamp=scene.header.stamp,
+            fix_stamp=scene.header.stamp))
+        if self._progress is None:
+            return
         deadline = time.monotonic() + self.get_parameter('replan_wait_s').value
         with self._heard:  # a mission just re-planned onto the vehicle is the one flown
             while self._progress.mission_id == self._replaced and not self._stopping and \
@@ -560,11 +573,6 @@ class MissionNode(Node):
             self.get_logger().info(f'{news} stamped {stamp / 1e9:.3f}, not after its route or '
                                    f'the scene taken before ({after / 1e9:.3f}): not re-planned')
             return
-        # the vehicle no older than the scene: its sender may have seen a progress or fix that
-        # has not reached this node yet (its targets done, its position)
-        lacking = self._await_caller(ReplanMission.Request(
-            mission_id=route.mission_id, progress_stamp=scene.header.stamp,
-            fix_stamp=scene.header.stamp))
         if lacking:
             self.get_logger().warning(
                 f'{news}: not re-planned: {lacking} within '
