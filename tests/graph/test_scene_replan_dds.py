@@ -4,7 +4,9 @@ the tsp node, which reads every scene). A scene with an obstacle across the path
 published while the vehicle flies, re-plans the targets left onto the vehicle around it; the
 same scene again changes nothing. Without replan_on_scene a scene is only logged, and with
 replan_confirm its re-plan is only written. A new target buried in the new obstacle does not
-keep the vehicle from flying around it. The tsp node never plans such a scene from home.
+keep the vehicle from flying around it. A scene stamped after every progress and fix the
+mission node holds waits for newer ones, and without them is not re-planned. The tsp node
+never plans such a scene from home.
 
 One graph and vehicle for the module; each test flies a mission of its own from the start."""
 import subprocess
@@ -45,13 +47,20 @@ class SceneFlight(Flight):
     def wait_for_tsp(self) -> None:
         """Until the tsp node takes scenes (it subscribes once it has loaded, or on a new
         machine compiled, the planner's kernels) and the mission node does: one published then
-        is live to both."""
-        topic = self.node.resolve_topic_name('scene')
-
-        def subscribed():
-            nodes = {info.node_name for info in self.node.get_subscriptions_info_by_topic(topic)}
-            return {'tsp', 'mission'} <= nodes
-        self.wait_for(subscribed, 'the tsp and mission nodes on scene', 180.0)
+        is live to both. And until the tsp node listens to mission/active, and a little more
+        for the mission node's latched one to reach it: before any, the tsp node runs a live
+        scene at once (inflight), and the first test's would be ordered from home (seen once
+        in ten runs)."""
+        def subscribed(topic, names):
+            infos = self.node.get_subscriptions_info_by_topic(self.node.resolve_topic_name(topic))
+            return set(names) <= {info.node_name for info in infos}
+        self.wait_for(lambda: subscribed('scene', ('tsp', 'mission')),
+                      'the tsp and mission nodes on scene', 180.0)
+        self.wait_for(lambda: subscribed('mission/active', ('tsp',)),
+                      'the tsp node on mission/active', 30.0)
+        settle = time.monotonic() + 1.0
+        while time.monotonic() < settle:
+            rclpy.spin_once(self.node, timeout_sec=0.05)
 
     def on_scene(self, value: bool) -> None:
         self.set_parameter('replan_on_scene', ParameterValue(
@@ -174,3 +183,20 @@ def test_a_new_target_inside_the_new_obstacle_does_not_keep_the_vehicle_from_avo
     assert taken['result'] == 'SUCCESS'
     crossing = [line for line in flown_lines(taken['items']) if crosses(*line, WALL_PX)]
     assert not crossing, crossing
+
+
+def test_a_scene_newer_than_the_vehicle_s_messages_is_not_re_planned_without_newer_ones(flight):
+    # the sender of a scene may have seen a progress or fix this node has not: it waits for
+    # messages no older than the scene (here, stamped a minute ahead: they never come)
+    survey = mission_name('scene_ahead')
+    flight.fly(survey)
+    flight.on_scene(True)
+    flight.set_wait(1.0)
+    before = missions_taken(flight.vehicle)
+    ahead = Time(sec=flight.node.get_clock().now().seconds_nanoseconds()[0] + 60)
+    flight.publish_scene(survey, TARGETS_PX, [crane()], stamp=ahead)
+    flight.logged('mission', f'mission {survey}: a scene of {survey}: not re-planned: the '
+                             'mission/progress the caller saw')
+    flight.logged('mission', 'within 1 s (replan_wait_s)')
+    assert not [r for r in flight.routes if r.replanned_from == survey]
+    assert missions_taken(flight.vehicle) == before
