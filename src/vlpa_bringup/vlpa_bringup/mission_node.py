@@ -246,14 +246,10 @@ class MissionNode(Node):
     def _on_answer(self, key: str, msg) -> None:
         if key == 'refined' and msg.error.code == ErrorCode.SUCCESS:
             self._remember_route(msg)
-        if key == 'scene':
-            # A scene of a mission past planning (the one flown among them, which this node's
-            # progress may not name yet): a mission/active after it makes the stages skip it
-            # at once, so that the tsp node does not plan it from home after its grace.
-            with self._cond:
-                planned = msg.mission_id in self._routes and msg.mission_id not in self._answers
-            if planned:
-                self._publish_active()
+        if key == 'scene' and msg.mission_id in self._flown_missions():
+            # No goal runs it: a mission/active after it makes the stages skip it at once, so
+            # that the tsp node does not plan it from home after its grace (inflight).
+            self._publish_active()
         if key == 'status' and msg.state not in (MissionStatus.STATE_FILES_WRITTEN,
                                                  MissionStatus.STATE_FAILED):
             return
@@ -529,10 +525,16 @@ class MissionNode(Node):
         return lineage
 
     def _on_scene(self, scene: Scene) -> None:
-        with self._cond:
-            planned = scene.mission_id in self._routes
-        if not planned:
-            return  # the pipeline's scenes, unknown missions'
+        if scene.mission_id not in self._flown_missions():
+            with self._cond:
+                planned = scene.mission_id in self._routes
+            # the pipeline's scenes and unknown missions' are not flown; one of a planned
+            # mission may be, by a progress on its way here that its sender saw
+            if not planned or self._await_caller(ReplanMission.Request(
+                    mission_id=scene.mission_id, progress_stamp=scene.header.stamp)) or \
+                    scene.mission_id not in self._flown_missions():
+                return
+            self._publish_active()  # late: the stages may not have skipped it yet
         while not self._replanning.acquire(timeout=0.1):
             if self._stopping:
                 return
