@@ -554,8 +554,6 @@ class MissionNode(Node):
         lacking = self._await_caller(ReplanMission.Request(
             mission_id=scene.mission_id, progress_stamp=scene.header.stamp,
             fix_stamp=scene.header.stamp))
-        if self._progress is None:
-            return
         deadline = time.monotonic() + self.get_parameter('replan_wait_s').value
         with self._heard:  # a mission just re-planned onto the vehicle is the one flown
             while self._progress.mission_id == self._replaced and not self._stopping and \
