@@ -95,6 +95,22 @@ def test_a_live_message_no_mission_claims_runs_after_the_grace():
     assert 'replayed' in verdict.reason
 
 
+def test_a_message_taken_late_that_no_mission_claims_is_skipped_after_the_grace():
+    """A stage woke from a stall with the route of a mission that timed out meanwhile; the
+    mission/active that named it abandoned was lost while the stage was stopped and is not
+    back (it comes with the writer's next heartbeat): the route is not taken for one published
+    by hand."""
+    gate = InFlightGate(STARTED)
+    gate.update([], STARTED + 5)
+    taken = STARTED + 20 + STALE_NS + 1
+    assert gate.admit('stalled', STARTED + 20, 'route', now_ns=taken) == []
+    assert gate.expire(taken + GRACE_NS - 1) == []
+    (verdict,) = gate.expire(taken + GRACE_NS)
+    assert (verdict.action, verdict.mission_id) == (SKIP, 'stalled')
+    assert 'taken late' in verdict.reason
+    assert gate.held == 0
+
+
 def test_history_waits_for_the_active_set_then_only_missions_in_flight_run():
     gate = InFlightGate(STARTED)
     for mission_id in ('old', 'running', 'older'):

@@ -15,7 +15,10 @@ mission's input after the mission node ended it (timed out, canceled). The missi
   `mission/active` published after it does not list its mission: the mission ended before the
   message came. Otherwise it waits for a newer `mission/active`, and runs after `grace_ns`
   without one: no mission of the mission node claims it (a replayed bag, a message published
-  by hand).
+  by hand). A message taken late (below) is skipped instead: a stage that stalled has its
+  `mission/active` late too, and a reliable sample lost while it was stopped comes back only
+  with the writer's next heartbeat (seen in CI: the bridge wrote a timed-out mission's files
+  after the grace). A mission still in flight is listed long before its stages' messages.
 
 A live message taken more than `stale_ns` after it was sent (its stage stalled, or the host was
 starved) runs only after `settle_ns` more, even when its mission is listed: the `mission/active`
@@ -112,11 +115,16 @@ class InFlightGate:
         return self._release(lambda held: self._judge(held, now_ns))
 
     def expire(self, now_ns: int) -> list[Verdict]:
-        """Judge the messages taken late whose settling time is over, and run the live
-        messages that waited `grace_ns` for a newer mission/active in vain."""
+        """Judge the messages taken late whose settling time is over, and end the live
+        messages that waited `grace_ns` for a newer mission/active in vain: run, or skip those
+        taken late."""
         def due(held: _Held):
             verdict = self._judge(held, now_ns)
             if verdict is None and held.live and now_ns - held.since_ns >= self._grace_ns:
+                if held.settle_until_ns:
+                    return Verdict(SKIP, held.mission_id, held.item,
+                                   'taken late and no mission in flight claims it: the '
+                                   'mission/active that ended it may be late too')
                 return Verdict(RUN, held.mission_id, held.item,
                                'no mission in flight claims it (replayed or published by hand)')
             return verdict
