@@ -382,16 +382,25 @@ def _lib_ortools(d, budget_s):
 
 
 def _lib_elkai(d, budget_s):
-    import elkai
+    """LKH-3 searching for the budget (TIME_LIMIT) after a short subgradient ascent
+    (INITIAL_PERIOD 20; the default, N / 2 rounds, takes seconds here), seed 1. elkai's public
+    call sets only RUNS, so its LKH parameter string goes in directly (elkai 2.0.1)."""
+    from elkai import _elkai
 
-    tour = elkai.DistanceMatrix(d.astype(int).tolist()).solve_tsp(runs=1)[:-1]
+    n = len(d)
+    rows = '\n'.join(' '.join(map(str, row)) for row in d.astype(int).tolist())
+    problem = (f'TYPE : TSP\nDIMENSION : {n}\nEDGE_WEIGHT_TYPE : EXPLICIT\n'
+               f'EDGE_WEIGHT_FORMAT : FULL_MATRIX\nEDGE_WEIGHT_SECTION\n{rows}\n')
+    params = (f'PROBLEM_FILE = :stdin:\nRUNS = 1\nSEED = 1\nINITIAL_PERIOD = 20\n'
+              f'TIME_LIMIT = {budget_s}\nTRACE_LEVEL = 0\n')
+    tour = [v - 1 for v in _elkai.solve_problem(params, problem)]
     k = tour.index(0)
     return [v - 1 for v in tour[k + 1:] + tour[:k]]
 
 
-# module name, solver, uses the budget (else run once, unbounded)
-TSPLIB_LIBRARIES = (('fast_tsp', _lib_fast_tsp, True), ('ortools', _lib_ortools, True),
-                    ('elkai', _lib_elkai, False))
+# module name, solver of (matrix, budget in s)
+TSPLIB_LIBRARIES = (('fast_tsp', _lib_fast_tsp), ('ortools', _lib_ortools),
+                    ('elkai', _lib_elkai))
 
 
 def run_tsplib(root: Path, budgets, libraries, seeds: int = 1):
@@ -409,15 +418,14 @@ def run_tsplib(root: Path, budgets, libraries, seeds: int = 1):
     names = sorted((p.stem for p in root.glob('*.tsp') if p.stem in optima),
                    key=lambda name: (len(tsplib.read(root / f'{name}.tsp').coords), name))
     libs = [lib for lib in TSPLIB_LIBRARIES if lib[0] in libraries]
-    missing = [name for name, _, _ in libs if importlib.util.find_spec(name) is None]
+    missing = [name for name, _ in libs if importlib.util.find_spec(name) is None]
     if missing:
         print(f'not installed, left out: {", ".join(missing)}')
     libs = [lib for lib in libs if lib[0] not in missing]
     columns = []
     for b in budgets:
         columns.append((f'ours@{b:g}s', 'ils', b))
-        columns += [(f'{name}@{b:g}s', fn, b) for name, fn, timed in libs if timed]
-    columns += [(name, fn, None) for name, fn, timed in libs if not timed]
+        columns += [(f'{name}@{b:g}s', fn, b) for name, fn in libs]
     mean = f', the mean over kick seeds 0-{seeds - 1}' if seeds > 1 else ''
     print(f'TSPLIB closed tours, gap % over the proven optimum and wall time ms; ours: '
           f'tsp.solve(method="ils"){mean}, "same" = a second run gave the same tour, "cap" = '
@@ -444,7 +452,7 @@ def run_tsplib(root: Path, budgets, libraries, seeds: int = 1):
                     ' cap' if again.capped or any(r.capped for r in runs) else '')
             else:
                 t0 = time.perf_counter()
-                order = fn(d, budget if budget is not None else 0.0)
+                order = fn(d, budget)
                 elapsed = time.perf_counter() - t0
                 runs, note = None, ''
             if order is None:
@@ -491,7 +499,8 @@ def main(argv=None):
                              'reproducible), which one lucky or unlucky seed cannot decide')
     parser.add_argument('--tsplib-libraries', default='fast_tsp,ortools',
                         help='libraries measured beside ours where installed: fast_tsp, '
-                             'ortools, elkai (LKH-3, one unbounded run: 8-75 s an instance here)')
+                             'ortools, elkai (LKH-3 for the budget, after its ascent: '
+                             'non-commercial licence, so not a dependency)')
     args = parser.parse_args(argv)
     print(f'machine: {platform.platform()}, {platform.processor() or platform.machine()}, '
           f'{os.cpu_count()} cpus, python {platform.python_version()}')
