@@ -93,7 +93,7 @@ def test_a_stalled_bridge_writes_nothing_for_the_mission_that_timed_out(graph, t
     assert stalled.error.code == ErrorCode.TIMEOUT, stalled.error.message
     assert stalled.failed_stage == 'mission', stalled.failed_stage
     wait_for_log(up, log, f'mission {stalled.mission_id}: not worked on', 30)
-    time.sleep(3.0)  # past the settling and the grace
+    time.sleep(5.0)  # past the grace of a message taken late (4 s)
     assert not (tmp_path / 'stalled' / 'mission.plan').exists()
     again, _ = plan(node, goal_for(tmp_path, out='again'))
     assert again.error.code == ErrorCode.SUCCESS, f'{again.failed_stage}: {again.error}'

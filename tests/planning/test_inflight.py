@@ -1,5 +1,6 @@
 """The rules by which a stage picks the messages it works on: missions in flight only."""
-from vlpa_planning.inflight import GRACE_NS, RUN, SETTLE_NS, SKIP, STALE_NS, InFlightGate
+from vlpa_planning.inflight import (GRACE_NS, LATE_GRACE_NS, RUN, SETTLE_NS, SKIP, STALE_NS,
+                                    InFlightGate)
 
 STARTED = 1_000
 
@@ -95,19 +96,23 @@ def test_a_live_message_no_mission_claims_runs_after_the_grace():
     assert 'replayed' in verdict.reason
 
 
-def test_a_message_taken_late_that_no_mission_claims_is_skipped_after_the_grace():
+def test_a_message_taken_late_that_no_mission_claims_waits_out_a_heartbeat():
     """A stage woke from a stall with the route of a mission that timed out meanwhile; the
-    mission/active that named it abandoned was lost while the stage was stopped and is not
-    back (it comes with the writer's next heartbeat): the route is not taken for one published
-    by hand."""
+    mission/active that named it abandoned was lost while the stage was stopped and comes back
+    with the writer's next heartbeat (3 s), after the grace of a message taken on time."""
     gate = InFlightGate(STARTED)
     gate.update([], STARTED + 5)
     taken = STARTED + 20 + STALE_NS + 1
     assert gate.admit('stalled', STARTED + 20, 'route', now_ns=taken) == []
-    assert gate.expire(taken + GRACE_NS - 1) == []
-    (verdict,) = gate.expire(taken + GRACE_NS)
+    assert gate.expire(taken + GRACE_NS) == []
+    (verdict,) = gate.update([], STARTED + 30, ['stalled'], now_ns=taken + 3_000_000_000)
     assert (verdict.action, verdict.mission_id) == (SKIP, 'stalled')
-    assert 'taken late' in verdict.reason
+    # a latched message delivered late (discovery) that no mission claims still runs
+    taken = STARTED + 40 + STALE_NS + 1
+    assert gate.admit('replayed', STARTED + 40, 'scene', now_ns=taken) == []
+    assert gate.expire(taken + LATE_GRACE_NS - 1) == []
+    (verdict,) = gate.expire(taken + LATE_GRACE_NS)
+    assert (verdict.action, verdict.mission_id) == (RUN, 'replayed')
     assert gate.held == 0
 
 

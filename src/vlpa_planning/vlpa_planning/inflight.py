@@ -15,10 +15,11 @@ mission's input after the mission node ended it (timed out, canceled). The missi
   `mission/active` published after it does not list its mission: the mission ended before the
   message came. Otherwise it waits for a newer `mission/active`, and runs after `grace_ns`
   without one: no mission of the mission node claims it (a replayed bag, a message published
-  by hand). A message taken late (below) is skipped instead: a stage that stalled has its
-  `mission/active` late too, and a reliable sample lost while it was stopped comes back only
-  with the writer's next heartbeat (seen in CI: the bridge wrote a timed-out mission's files
-  after the grace). A mission still in flight is listed long before its stages' messages.
+  by hand). A message taken late (below) waits `late_grace_ns` instead: a stage that stalled
+  gets its `mission/active` late too, and a reliable sample lost while it was stopped comes
+  back only with the writer's next heartbeat, every 3 s in Fast DDS (seen in CI: the bridge
+  wrote a timed-out mission's files after a 2 s grace). A latched message that reaches a reader
+  some seconds after it was sent (discovery) is late the same way, so it is not skipped.
 
 A live message taken more than `stale_ns` after it was sent (its stage stalled, or the host was
 starved) runs only after `settle_ns` more, even when its mission is listed: the `mission/active`
@@ -42,6 +43,7 @@ from typing import Any, Iterable
 RUN = 'run'
 SKIP = 'skip'
 GRACE_NS = 2_000_000_000
+LATE_GRACE_NS = 4_000_000_000
 STALE_NS = 1_000_000_000
 SETTLE_NS = 1_000_000_000
 
@@ -69,10 +71,12 @@ class InFlightGate:
     now and then; each returns the verdicts reached (held messages get theirs later)."""
 
     def __init__(self, started_ns: int, max_held: int = 64, grace_ns: int = GRACE_NS,
-                 stale_ns: int = STALE_NS, settle_ns: int = SETTLE_NS):
+                 stale_ns: int = STALE_NS, settle_ns: int = SETTLE_NS,
+                 late_grace_ns: int = LATE_GRACE_NS):
         self._started_ns = started_ns
         self._max_held = max_held
         self._grace_ns = grace_ns
+        self._late_grace_ns = late_grace_ns
         self._stale_ns = stale_ns
         self._settle_ns = settle_ns
         self._active: frozenset[str] | None = None
@@ -115,16 +119,13 @@ class InFlightGate:
         return self._release(lambda held: self._judge(held, now_ns))
 
     def expire(self, now_ns: int) -> list[Verdict]:
-        """Judge the messages taken late whose settling time is over, and end the live
-        messages that waited `grace_ns` for a newer mission/active in vain: run, or skip those
-        taken late."""
+        """Judge the messages taken late whose settling time is over, and run the live
+        messages that waited `grace_ns` (`late_grace_ns` if taken late) for a newer
+        mission/active in vain."""
         def due(held: _Held):
             verdict = self._judge(held, now_ns)
-            if verdict is None and held.live and now_ns - held.since_ns >= self._grace_ns:
-                if held.settle_until_ns:
-                    return Verdict(SKIP, held.mission_id, held.item,
-                                   'taken late and no mission in flight claims it: the '
-                                   'mission/active that ended it may be late too')
+            grace = self._late_grace_ns if held.settle_until_ns else self._grace_ns
+            if verdict is None and held.live and now_ns - held.since_ns >= grace:
                 return Verdict(RUN, held.mission_id, held.item,
                                'no mission in flight claims it (replayed or published by hand)')
             return verdict
