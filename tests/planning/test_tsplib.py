@@ -108,16 +108,18 @@ def test_each_seed_gives_its_own_reproducible_tour():
         tsp.solve(d, True, 'ils', seed=-1)
 
 
-def test_the_tour_is_the_shorter_of_the_walks_each_alone(monkeypatch):
+def test_the_tour_is_no_longer_than_the_shorter_of_the_walks_each_alone(monkeypatch):
+    """One call of kicks per walk: after it the walks only meet in the partition crossover,
+    whose child can be shorter still (later kicks also look at where the walks differ)."""
     d = _instance(301, 5)
-    both = tsp.solve(d, True, 'ils', kicks=300, seed=3)
+    both = tsp.solve(d, True, 'ils', kicks=tsp.KICKS_PER_CALL, seed=3)
     monkeypatch.setattr(tsp, 'WALKS', 1)
     # seed 3's two walks have the walk seeds 6 and 7, which a single walk gets from seeds 6, 7
-    alone = [tsp.solve(d, True, 'ils', kicks=300, seed=s) for s in (6, 7)]
+    alone = [tsp.solve(d, True, 'ils', kicks=tsp.KICKS_PER_CALL, seed=s) for s in (6, 7)]
     if any(r.capped for r in (both, *alone)):
         pytest.skip('the wall-clock cap cut in (machine overloaded): not a work-count result')
-    assert alone[0].order != alone[1].order
-    assert both == min(alone, key=lambda r: r.cost)
+    assert alone[0].cost != alone[1].cost
+    assert both.cost <= min(r.cost for r in alone)
 
 
 @pytest.mark.parametrize('closed', [True, False])
