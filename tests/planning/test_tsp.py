@@ -231,13 +231,9 @@ def test_kicks_never_lengthen_the_best_route_on_clustered_targets():
     best = route.copy()
     state = np.array([tsp._cost(d, route), tsp._cost(d, route), 2.0])
     cost, stall, uphill = state[0], 0, 0
-    # odd blocks kick around a focus that takes in both ends of the route
-    focus = np.arange(0, len(d), 7)
-    assert focus[0] == 0 and len(d) - 1 - focus[-1] < 7
     for block in range(200):
         _, stall = tsp._kicks(d, route, pos, nbr, long_from, tsp.KICKS_PER_CALL,
-                              1 + block * tsp.KICKS_PER_CALL, stall, 10 ** 9, best, state,
-                              focus if block % 2 else focus[:0])
+                              1 + block * tsp.KICKS_PER_CALL, stall, 10 ** 9, best, state)
         assert np.array_equal(pos[route], np.arange(len(d)))
         assert tsp._cost(d, best) == pytest.approx(state[0]) and state[0] <= cost, block
         assert tsp._cost(d, route) == pytest.approx(state[1]) and state[1] >= state[0]
@@ -245,15 +241,6 @@ def test_kicks_never_lengthen_the_best_route_on_clustered_targets():
         uphill += state[1] > state[0]
     assert sorted(route) == list(range(len(d))) and sorted(best) == list(range(len(d)))
     assert uphill > 0, 'some kicks must have been kept longer'
-
-
-def test_disputed_nodes_are_those_whose_route_neighbours_differ():
-    a = np.array([0, 1, 2, 3, 4, 5, 6, 7])
-    flipped = np.array([0, 1, 4, 3, 2, 5, 6, 7])  # edges (1, 2), (4, 5) -> (1, 4), (2, 5)
-    assert tsp._disputed_nodes([a, flipped]).tolist() == [1, 2, 4, 5]
-    assert tsp._disputed_nodes([a, a.copy()]).size == 0
-    moved = np.array([0, 2, 3, 1, 4, 5, 6, 7])  # node 1 moved: 0, 1, 2, 3, 4 change
-    assert tsp._disputed_nodes([a, a, moved]).tolist() == [0, 1, 2, 3, 4]
 
 
 def test_a_fixed_end_path_by_ils_is_as_short_as_by_fast_tsp():

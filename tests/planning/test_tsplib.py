@@ -109,8 +109,8 @@ def test_each_seed_gives_its_own_reproducible_tour():
 
 
 def test_the_tour_is_no_longer_than_the_shorter_of_the_walks_each_alone(monkeypatch):
-    """One call of kicks per walk: after it the walks only meet in the partition crossover,
-    whose child can be shorter still (later kicks also look at where the walks differ)."""
+    """One call of kicks per walk: the walks meet only in the partition crossover after it,
+    whose child can be shorter still (later, a walk goes on from such a child)."""
     d = _instance(301, 5)
     both = tsp.solve(d, True, 'ils', kicks=tsp.KICKS_PER_CALL, seed=3)
     monkeypatch.setattr(tsp, 'WALKS', 1)

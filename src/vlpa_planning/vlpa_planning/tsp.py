@@ -23,11 +23,9 @@ undone over the positions they changed when rejected. A kick puts three adjacent
 reverse order, each kept as it runs (a B C D y -> a D C B y: four edges changed, which the
 Lin-Kernighan chains seldom undo, unlike the swap of two segments, a sequential 3-opt move they
 mostly reverted); the segments have 1..KICK_SEGMENT nodes, or (LONG_KICK_SHARE of the kicks) the
-cuts are at four long edges anywhere, which reorders whole clusters without breaking them; once
-the walks' best routes differ, FOCUS_SHARE of the segment kicks take in a node whose route
-neighbours differ between them (where the search is still unsettled). A kick is kept when not
-longer, or longer by g with probability exp(-g / T) (T: TEMPERATURE x the median edge of the
-first local optimum); the search goes back to the best route after RESET kicks in a
+cuts are at four long edges anywhere, which reorders whole clusters without breaking them. A kick
+is kept when not longer, or longer by g with probability exp(-g / T) (T: TEMPERATURE x the median
+edge of the first local optimum); the search goes back to the best route after RESET kicks in a
 row without a new best, and returns the best. Counted (at most a number of kicks, and stopping
 after a run of kicks that found nothing shorter, per walk) so the result is reproducible:
 KICKS_PER_SECOND kicks per walk and second of budget, and a larger budget runs the same kicks and
@@ -67,7 +65,6 @@ PI_PATIENCE = 5
 TEMPERATURE = 0.1
 RESET = 300
 FUSIONS = 3
-FOCUS_SHARE = 0.75
 
 
 @dataclass(frozen=True)
@@ -794,14 +791,12 @@ def _long_edge_cut(d, route, long_from, exclude0, exclude1):
 
 
 @numba.njit(cache=True, nogil=True)
-def _kicks(d, route, pos, nbr, long_from, n_kicks, seed, stall, stall_limit, best_route, state,
-           focus):
+def _kicks(d, route, pos, nbr, long_from, n_kicks, seed, stall, stall_limit, best_route, state):
     """Iterated local search: double-bridge kicks, each kept when not longer, or longer by g
     with probability exp(-g / temperature) (so the search can leave a local optimum that no
     kick escapes downhill); best_route keeps the shortest route, which the search goes back
     to after each RESET kicks in a row without a new best. state: the best and current
-    lengths (updated) and the temperature. focus: nodes (maybe none) of which FOCUS_SHARE of
-    the segment kicks take in one.
+    lengths (updated) and the temperature.
 
     Runs n_kicks kicks or until `stall_limit` kicks in a row (counting the `stall` carried in)
     have not shortened the best route. Each kick is re-optimised around its eight touched
@@ -838,12 +833,7 @@ def _kicks(d, route, pos, nbr, long_from, n_kicks, seed, stall, stall_limit, bes
             l1 = 1 + np.random.randint(0, seg)
             l2 = 1 + np.random.randint(0, seg)
             l3 = 1 + np.random.randint(0, seg)
-            width = l1 + l2 + l3
-            if focus.size and np.random.random() < FOCUS_SHARE:
-                p1 = pos[focus[np.random.randint(0, focus.size)]] - np.random.randint(0, width)
-                p1 = min(max(p1, 1), m - 2 - width)
-            else:
-                p1 = 1 + np.random.randint(0, m - 1 - width)
+            p1 = 1 + np.random.randint(0, m - 1 - (l1 + l2 + l3))
             p2 = p1 + l1
             p3 = p2 + l2
             p4 = p3 + l3
@@ -1241,11 +1231,10 @@ def _ils(dist: np.ndarray, closed: bool, time_budget_s: float, n_kicks: int,
         ran, walk.stall = _kicks(d, walk.route, walk.pos, nbr, long_from,
                                  min(KICKS_PER_CALL, n_kicks - walk.done),
                                  (1 + walk.done + 1_000_003 * walk.seed) % 2 ** 32, walk.stall,
-                                 stall_limit, walk.best, walk.state, focus)
+                                 stall_limit, walk.best, walk.state)
         walk.done = walk.done + ran if ran else n_kicks  # no kick fits a route this short
 
     capped = False
-    focus = np.empty(0, np.int64)  # the walks start from one route
     with ThreadPoolExecutor(WALKS) as pool:
         while live := [w for w in walks if w.done < n_kicks and w.stall < stall_limit]:
             if time.perf_counter() > deadline:
@@ -1253,25 +1242,9 @@ def _ils(dist: np.ndarray, closed: bool, time_budget_s: float, n_kicks: int,
                 break
             list(pool.map(kick, live))
             _recombine(d, walks)
-            focus = _disputed_nodes([w.best for w in walks])
     best = min(walks, key=lambda w: w.state[0]).best  # the first walk on a tie
     n = dist.shape[0] - 1
     return tuple(int(v) - 1 for v in best[1:n + 1]), capped
-
-
-def _disputed_nodes(routes: list[np.ndarray]) -> np.ndarray:
-    """The nodes whose pair of route neighbours is not the same in all the routes."""
-    def neighbours(route):
-        pairs = np.full((route.size, 2), -1)
-        pairs[route[1:], 0] = route[:-1]
-        pairs[route[:-1], 1] = route[1:]
-        return np.sort(pairs, axis=1)
-
-    first = neighbours(routes[0])
-    disputed = np.zeros(routes[0].size, np.bool_)
-    for route in routes[1:]:
-        disputed |= (neighbours(route) != first).any(axis=1)
-    return np.flatnonzero(disputed)
 
 
 def _recombine(d: np.ndarray, walks: list[_Walk]) -> None:
