@@ -17,9 +17,10 @@ mission's input after the mission node ended it (timed out, canceled). The missi
   without one: no mission of the mission node claims it (a replayed bag, a message published
   by hand). A message taken late (below) waits `late_grace_ns` instead: a stage that stalled
   gets its `mission/active` late too, and a reliable sample lost while it was stopped comes
-  back only with the writer's next heartbeat, every 3 s in Fast DDS (seen in CI: the bridge
-  wrote a timed-out mission's files after a 2 s grace). A latched message that reaches a reader
-  some seconds after it was sent (discovery) is late the same way, so it is not skipped.
+  back only with the writer's next heartbeat, every 3 s in Fast DDS (seen in a clean-clone run:
+  the bridge wrote a timed-out mission's files after a 2 s grace). A latched message that
+  reaches a reader some seconds after it was sent (discovery) is late the same way, so it is
+  not skipped.
 
 A live message taken more than `stale_ns` after it was sent (its stage stalled, or the host was
 starved) runs only after `settle_ns` more, even when its mission is listed: the `mission/active`

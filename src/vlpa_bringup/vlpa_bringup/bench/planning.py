@@ -383,8 +383,9 @@ def _lib_ortools(d, budget_s):
 
 def _lib_elkai(d, budget_s):
     """LKH-3 searching for the budget (TIME_LIMIT) after a short subgradient ascent
-    (INITIAL_PERIOD 20; the default, N / 2 rounds, takes seconds here), seed 1. elkai's public
-    call sets only RUNS, so its LKH parameter string goes in directly (elkai 2.0.1)."""
+    (INITIAL_PERIOD 20 instead of N / 2, so that the search gets most of a short budget), seed
+    1. elkai's public call sets only RUNS, so its LKH parameter string goes in directly (elkai
+    2.0.1)."""
     from elkai import _elkai
 
     n = len(d)
